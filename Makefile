@@ -1,0 +1,29 @@
+# One venv for everything; both quick-start targets create it when missing.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+CONFIG ?= config/whitworth_pp.yaml
+
+.PHONY: run test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test,bench]'
+	touch $(STAMP)
+
+## run the paper's Whitworth pole-placement experiment on the simulated rig
+run: $(STAMP)
+	$(BIN)/sliderctl run $(CONFIG)
+
+## lint, then the whole test suite
+test: $(STAMP)
+	$(BIN)/ruff check daemon drivers tests bench
+	$(BIN)/pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python bench/run_all.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info
