@@ -1,0 +1,3 @@
+"""sliderctl: task-space position control of slider-crank mechanisms."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,160 @@
+"""Strict reading of one YAML section into typed values.
+
+No string auto-casting, no layered sources: a key is present with the right type or it
+is an error; a key nobody asked for is an error (typos must not silently become
+defaults). Used by every driver for its own section and by the daemon for the rest.
+
+    sec = Section(raw, file="rig.yaml", path="driver.geometry")
+    r1 = sec.float("r1_m", gt=0.0)
+    sec.done()          # raises on unknown keys
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from drivers.errors import ConfigError
+
+_REQUIRED: Any = object()
+
+
+class Section:
+    """One mapping of the config, with its file and key path for messages."""
+
+    def __init__(self, raw: object, file: str, path: str = "") -> None:
+        if raw is None:
+            raw = {}
+        if not isinstance(raw, Mapping):
+            raise ConfigError(file, path or "(top level)", "must be a mapping", raw)
+        for key in raw:
+            if not isinstance(key, str):
+                raise ConfigError(file, path or "(top level)", "keys must be strings", key)
+        self.raw: Mapping[str, Any] = raw
+        self.file = file
+        self.path = path
+        self._used: set[str] = set()
+
+    # -- helpers -----------------------------------------------------------------
+    def key(self, name: str) -> str:
+        """Full key path of `name`, for messages."""
+        return f"{self.path}.{name}" if self.path else name
+
+    def error(self, name: str, expected: str, found: object = None) -> ConfigError:
+        return ConfigError(self.file, self.key(name), expected, found)
+
+    def has(self, name: str) -> bool:
+        return name in self.raw
+
+    def _get(self, name: str, default: Any) -> tuple[bool, Any]:
+        """(present, value); a missing key is an error unless it has a default."""
+        self._used.add(name)
+        if name in self.raw and self.raw[name] is not None:
+            return True, self.raw[name]
+        if default is _REQUIRED:
+            raise self.error(name, "is required")
+        return False, default
+
+    # -- typed getters -------------------------------------------------------------
+    def float(
+        self,
+        name: str,
+        default: Any = _REQUIRED,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        lt: float | None = None,
+        le: float | None = None,
+    ) -> float:
+        """A finite number (YAML int or float; never a bool or a string)."""
+        present, value = self._get(name, default)
+        if not present:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, "must be a number", value)
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(name, "must be finite", value)
+        _check_bounds(self, name, value, gt, ge, lt, le)
+        return value
+
+    def int(
+        self,
+        name: str,
+        default: Any = _REQUIRED,
+        *,
+        ge: int | None = None,
+        le: int | None = None,
+    ) -> int:
+        present, value = self._get(name, default)
+        if not present:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, "must be an integer", value)
+        _check_bounds(self, name, value, None, ge, None, le)
+        return value
+
+    def bool(self, name: str, default: Any = _REQUIRED) -> bool:
+        present, value = self._get(name, default)
+        if present and not isinstance(value, bool):
+            raise self.error(name, "must be true or false", value)
+        return value
+
+    def str(self, name: str, default: Any = _REQUIRED) -> str:
+        present, value = self._get(name, default)
+        if not present:
+            return value
+        if not isinstance(value, str) or not value:
+            raise self.error(name, "must be a non-empty string", value)
+        return value
+
+    def choice(self, name: str, options: Sequence[str], default: Any = _REQUIRED) -> str:
+        present, value = self._get(name, default)
+        if present and value not in options:
+            raise self.error(name, "must be one of " + ", ".join(options), value)
+        return value
+
+    def floats(self, name: str, default: Any = _REQUIRED, *, length: int | None = None) -> tuple:
+        """A list of finite numbers (optionally of a fixed length)."""
+        present, value = self._get(name, default)
+        if not present:
+            return value
+        if not isinstance(value, list) or not value:
+            raise self.error(name, "must be a non-empty list of numbers", value)
+        out = []
+        for i, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise self.error(f"{name}[{i}]", "must be a number", item)
+            if not math.isfinite(item):
+                raise self.error(f"{name}[{i}]", "must be finite", item)
+            out.append(float(item))
+        if length is not None and len(out) != length:
+            raise self.error(name, f"must have {length} entries", value)
+        return tuple(out)
+
+    def section(self, name: str, *, required: bool = False) -> Section:
+        """A nested mapping; missing → an empty section (or an error if required)."""
+        _, value = self._get(name, _REQUIRED if required else None)
+        return Section(value, self.file, self.key(name))
+
+    def done(self) -> None:
+        """Every key of the mapping must have been asked for."""
+        unknown = sorted(set(self.raw) - self._used)
+        if unknown:
+            raise ConfigError(
+                self.file,
+                self.key(unknown[0]),
+                "unknown key (known here: " + (", ".join(sorted(self._used)) or "none") + ")",
+            )
+
+
+def _check_bounds(sec: Section, name: str, value: float, gt, ge, lt, le) -> None:
+    if gt is not None and not value > gt:
+        raise sec.error(name, f"must be > {gt:g}", value)
+    if ge is not None and not value >= ge:
+        raise sec.error(name, f"must be >= {ge:g}", value)
+    if lt is not None and not value < lt:
+        raise sec.error(name, f"must be < {lt:g}", value)
+    if le is not None and not value <= le:
+        raise sec.error(name, f"must be <= {le:g}", value)
