@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Self
 
@@ -98,6 +99,12 @@ class Driver(ABC):
     def write_safe(self) -> None:
         """Write the safe output now. Must work in any state the driver can be in."""
         self._write_safe()
+
+    def rho_x(self) -> Callable[[float], float] | None:
+        """The mechanism's true Jacobian ``q ↦ dx/dq`` [m/rad], when this driver knows
+        its geometry and measures ``q``; ``None`` otherwise. The ``jacobian``
+        compensator needs it (a config-time error when missing)."""
+        return None
 
     # -- description -------------------------------------------------------------
     @abstractmethod
