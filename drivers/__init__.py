@@ -20,6 +20,12 @@ BACKENDS: dict[str, tuple[str, str]] = {
 }
 
 
+def register_backend(type_name: str, module: str, class_name: str) -> None:
+    """Add a driver defined outside this package (e.g. the daemon's log-replay driver),
+    keeping the lazy import."""
+    BACKENDS[type_name] = (module, class_name)
+
+
 def driver_class(type_name: str, file: str = "<config>") -> type[Driver]:
     """Import and return the class registered for ``type_name``."""
     try:
@@ -53,4 +59,5 @@ __all__ = [
     "SliderctlError",
     "driver_class",
     "driver_from_config",
+    "register_backend",
 ]

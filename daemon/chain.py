@@ -1,0 +1,97 @@
+"""The control chain of one tick, from measurement to volts (DESIGN.md §3 steps 3–7).
+
+    x, q, (r, ṙ, r̈), dt ─► estimator ─► x̂, ẋ̂ ─► controller ─► u ─► compensator ─► τ
+                                                                  ─► actuator ─► volts
+
+The loop and ``replay --verify`` both run this exact object, so a logged run can be
+re-computed bit for bit from its logged measurements: the chain holds all its state, reads
+no clock and does no I/O. The reference is an *input* (the loop samples its trajectory,
+replay takes the logged one), because the start-up blend and the hold ramp depend on the
+run.
+
+After the driver write, the loop tells the chain what was really applied
+(:meth:`ControlChain.applied`): the saturated volts, or the safe output. The observer is
+fed the force that the applied volts stand for, not the unsaturated command.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from daemon.control import (
+    build_actuator,
+    build_compensator,
+    build_controller,
+    build_estimator,
+)
+
+
+class ControlChain:
+    """Estimator → controller → compensator → actuator, with the tick's outputs as fields."""
+
+    __slots__ = (
+        "estimator", "controller", "compensator", "actuator",
+        "x_hat", "dx_hat", "e", "de", "u", "s", "tau", "volts",
+        "saturated", "floored", "_u_applied",
+    )
+
+    def __init__(self, estimator, controller, compensator, actuator) -> None:
+        self.estimator = estimator
+        self.controller = controller
+        self.compensator = compensator
+        self.actuator = actuator
+        self.x_hat = self.dx_hat = self.e = self.de = 0.0
+        self.u = self.s = self.tau = self.volts = 0.0
+        self.saturated = self.floored = False
+        self._u_applied = 0.0
+
+    @classmethod
+    def from_configs(
+        cls,
+        *,
+        slider,
+        estimator_cfg,
+        controller_cfg,
+        compensator_cfg,
+        actuator_cfg,
+        rho_x: Callable[[float], float] | None,
+    ) -> ControlChain:
+        return cls(
+            build_estimator(estimator_cfg, slider),
+            build_controller(controller_cfg, slider),
+            build_compensator(compensator_cfg, rho_x),
+            build_actuator(actuator_cfg),
+        )
+
+    def reset(self, x0_m: float) -> None:
+        """Start from rest at the measured position."""
+        self.estimator.reset(x0_m)
+        self.controller.reset()
+        self._u_applied = 0.0
+
+    def step(self, x_m: float, q_rad: float, r: float, dr: float, ddr: float,
+             dt_s: float) -> float:
+        """One tick; returns the volts to write and leaves every signal in the fields."""
+        est = self.estimator
+        est.update(x_m, self._u_applied, dt_s)
+        self.x_hat = x_hat = est.x_hat
+        self.dx_hat = dx_hat = est.dx_hat
+        self.e = e = r - x_hat
+        self.de = de = dr - dx_hat
+        self.u = u = self.controller.update(e, de, ddr, dt_s)
+        self.s = self.controller.s
+        comp = self.compensator
+        self.tau = tau = comp.torque(u, q_rad)
+        self.floored = comp.floored
+        act = self.actuator
+        self.volts = volts = act.volts(tau)
+        self.saturated = act.saturated
+        self._u_applied = u
+        return volts
+
+    def applied(self, volts: float, q_rad: float) -> None:
+        """The volts really written this tick (saturated command or safe output)."""
+        if volts == self.volts and not self.saturated:
+            self._u_applied = self.u  # exact: no round trip through the inverse maps
+        else:
+            self._u_applied = self.compensator.force(self.actuator.torque(volts), q_rad)

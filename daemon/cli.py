@@ -1,0 +1,162 @@
+"""``sliderctl`` — the command line (``python -m daemon`` is the same program).
+
+    sliderctl run CONFIG [--duration S] [--log PATH] [--json] [--no-status]
+    sliderctl check CONFIG
+    sliderctl tune --mass KG (--wn2 W | --wn W) --zeta Z --pole LAMBDA [--disturbance D] [--json]
+    sliderctl replay LOG [--json] [--plot PNG] [--csv CSV] [--controller CONFIG] [--verify]
+    sliderctl compare LOG [LOG ...] [--json]
+
+Exit codes (DESIGN.md §8): 0 completed; 2 usage or invalid config (nothing was driven);
+3 stopped by a safety fault; 4 driver/hardware error; 130/143 stopped by SIGINT/SIGTERM
+after a clean stop. Only this module exits the process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from daemon import __version__
+from daemon.summary import EXIT_DRIVER, EXIT_USAGE, format_summary
+from drivers.errors import ConfigError, DriverError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sliderctl",
+        description="Task-space position control of slider-crank mechanisms.",
+    )
+    p.add_argument("--version", action="version", version=f"sliderctl {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run an experiment")
+    run.add_argument("config", help="experiment YAML file")
+    run.add_argument("--duration", type=float, metavar="S", help="override experiment.duration_s")
+    run.add_argument("--log", metavar="PATH", help="MCAP log file (default: log.dir/NAME-TIME.mcap)")
+    run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    run.add_argument("--no-status", action="store_true", help="no status line while running")
+
+    check = sub.add_parser("check", help="validate an experiment file; drives nothing")
+    check.add_argument("config")
+
+    tune = sub.add_parser("tune", help="gains from the slider model (paper section V)")
+    tune.add_argument("--mass", type=float, required=True, metavar="KG", help="slider mass m")
+    wn = tune.add_mutually_exclusive_group(required=True)
+    wn.add_argument("--wn2", type=float, metavar="W", help="ωn² [1/s²]")
+    wn.add_argument("--wn", type=float, metavar="W", help="ωn [rad/s]")
+    tune.add_argument("--zeta", type=float, required=True, metavar="Z", help="damping ξ")
+    tune.add_argument("--pole", type=float, required=True, metavar="LAMBDA",
+                      help="sliding pole magnitude λ (> 0; the pole is −λ)")
+    tune.add_argument("--disturbance", type=float, default=None, metavar="D",
+                      help="disturbance acceleration bound |d| [m/s²], e.g. 9.81")
+    tune.add_argument("--json", action="store_true")
+
+    replay = sub.add_parser("replay", help="metrics, plots, CSV and re-runs from a log")
+    replay.add_argument("log")
+    replay.add_argument("--json", action="store_true")
+    replay.add_argument("--plot", metavar="PNG")
+    replay.add_argument("--csv", metavar="CSV")
+    replay.add_argument("--controller", metavar="CONFIG",
+                        help="re-run this config's chain on the logged measurements")
+    replay.add_argument("--verify", action="store_true",
+                        help="re-run the logged config; exit 1 at the first differing tick")
+
+    compare = sub.add_parser("compare", help="one table row per log")
+    compare.add_argument("logs", nargs="+")
+    compare.add_argument("--json", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from daemon import logsetup
+
+    logsetup.configure()
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "check":
+            return _check(args)
+        if args.command == "tune":
+            return _tune(args)
+        if args.command in ("replay", "compare"):
+            from daemon.replay.cli import compare_main, replay_main
+
+            return replay_main(args) if args.command == "replay" else compare_main(args)
+    except ConfigError as exc:
+        print(f"sliderctl: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except DriverError as exc:
+        print(f"sliderctl: driver error: {exc}", file=sys.stderr)
+        return EXIT_DRIVER
+    except KeyboardInterrupt:
+        print("sliderctl: interrupted", file=sys.stderr)
+        return 130
+    raise AssertionError(args.command)
+
+
+def _load(config: str, duration_s: float | None = None):
+    from daemon.config import load_experiment
+
+    return load_experiment(config, duration_s=duration_s)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from daemon.loop.runner import run_experiment
+
+    exp = _load(args.config, args.duration)
+    log_path = None
+    if args.log:
+        log_path = Path(args.log)
+        parent = log_path.parent if str(log_path.parent) else Path(".")
+        if not parent.is_dir():
+            raise ConfigError(Path(args.config).name, "--log",
+                              "must be in an existing directory", str(log_path))
+    result = run_experiment(exp, log_path=log_path, status=False if args.no_status else None)
+    if args.json:
+        print(json.dumps(_json_safe(result.summary)))
+    else:
+        print(format_summary(result.summary))
+    return result.exit_code
+
+
+def _check(args: argparse.Namespace) -> int:
+    exp = _load(args.config)
+    print(f"{args.config}: ok — {exp.experiment.name}: {exp.controller.type} at "
+          f"{exp.loop.rate_hz:g} Hz for {exp.experiment.duration_s:g} s on "
+          f"{exp.driver.describe()}")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from daemon.control.tuning import format_tuning, tune, tuning_to_dict
+
+    try:
+        result = tune(mass_kg=args.mass, wn2=args.wn2, wn=args.wn, zeta=args.zeta,
+                      pole=args.pole, disturbance=args.disturbance)
+    except ValueError as exc:
+        print(f"sliderctl tune: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.json:
+        print(json.dumps(tuning_to_dict(result)))
+    else:
+        print(format_tuning(result))
+    return 0
+
+
+def _json_safe(value):
+    """NaN/inf are not JSON: they become null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,307 @@
+"""YAML experiment → one validated, immutable :class:`Experiment`.
+
+The whole file is validated before anything is opened or driven (DESIGN.md §8): every
+section is read strictly (unknown keys are errors), the driver is *constructed* (which
+validates its own section) but not opened, and the cross-section checks run last. Every
+error is a :class:`~drivers.errors.ConfigError` naming the file, the key path, the
+expectation and what was found; the CLI turns it into exit code 2.
+
+Sections: experiment, loop, slider, trajectory, estimator, controller, compensator,
+actuator, driver, safety, log (see docs/config.md for every key).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from daemon.control import (
+    parse_actuator,
+    parse_compensator,
+    parse_controller,
+    parse_estimator,
+    parse_slider,
+    parse_trajectory,
+)
+from drivers import Driver, driver_from_config, register_backend
+from drivers.config_fields import Section
+from drivers.errors import ConfigError
+
+# The replay driver plays a log back; it reads MCAP, so it lives with the log code in the
+# daemon (drivers never import the daemon) and is registered here.
+register_backend("replay", "daemon.replay.driver", "ReplayDriver")
+
+SECTIONS = (
+    "experiment",
+    "loop",
+    "slider",
+    "trajectory",
+    "estimator",
+    "controller",
+    "compensator",
+    "actuator",
+    "driver",
+    "safety",
+    "log",
+)
+
+#: The DAC's range (Sensoray 626: ±10 V); no experiment may ask for more.
+DAC_MAX_VOLTS = 10.0
+
+
+@dataclass(frozen=True)
+class ExperimentSection:
+    name: str
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    rate_hz: float
+    realtime: bool              # False: simulated time, as fast as possible
+    spin_us: int                # busy-wait tail before each deadline (real time only)
+    priority: int | None        # SCHED_FIFO priority, None = leave the scheduler alone
+    cpu: int | None             # CPU affinity, None = any
+    lock_memory: bool           # mlockall(MCL_CURRENT | MCL_FUTURE)
+    require_realtime: bool      # a refused real-time step is an error (exit 4)
+    max_consecutive_overruns: int
+
+    @property
+    def period_ns(self) -> int:
+        return round(1e9 / self.rate_hz)
+
+    @property
+    def period_s(self) -> float:
+        return self.period_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    x_min_m: float
+    x_max_m: float
+    max_following_error_m: float
+    max_velocity_m_s: float
+    max_encoder_jump_m: float   # per tick; default from the velocity limit
+    saturation_is_fault: bool   # saturation is counted always; a fault only when asked
+    stop_policy: str            # "zero" | "hold"
+    hold_s: float               # hold time at rest before zero (policy hold)
+    hold_decel_m_s2: float      # deceleration of the hold ramp
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    dir: Path
+    flush_s: float
+    on_failure: str             # "stop" | "continue"
+    ring_ticks: int
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment. ``driver`` is built, never opened here."""
+
+    source: str                 # the file name used in messages
+    yaml_text: str
+    experiment: ExperimentSection
+    loop: LoopConfig
+    slider: Any
+    trajectory: Any
+    estimator: Any
+    controller: Any
+    compensator: Any
+    actuator: Any
+    safety: SafetyConfig
+    log: LogConfig
+    driver: Driver
+    driver_raw: dict
+
+    def resolved(self) -> dict:
+        """Every value, defaults included, as plain JSON-able data (for the log)."""
+        out: dict[str, Any] = {}
+        for name in SECTIONS:
+            if name == "driver":
+                out[name] = self.driver_raw
+                continue
+            value = getattr(self, "experiment" if name == "experiment" else name)
+            out[name] = _plain(value)
+        return out
+
+    def resolved_json(self) -> str:
+        return json.dumps(self.resolved(), sort_keys=True, default=str)
+
+
+def load_experiment(path: str | Path, *, duration_s: float | None = None) -> Experiment:
+    """Read and validate an experiment file. Raises ConfigError; touches no hardware."""
+    path = Path(path)
+    source = path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(source, "", f"no such file: {path}") from None
+    except OSError as exc:
+        raise ConfigError(source, "", f"cannot read {path}: {exc.strerror}") from None
+    return parse_experiment(text, source=source, duration_s=duration_s)
+
+
+def parse_experiment(text: str, *, source: str, duration_s: float | None = None) -> Experiment:
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(source, "", f"is not valid YAML ({where}: {problem})") from None
+    top = Section(raw, source)
+
+    experiment = _parse_experiment_section(top.section("experiment", required=True))
+    if duration_s is not None:
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise ConfigError(source, "--duration", "must be > 0", duration_s)
+        experiment = dataclasses.replace(experiment, duration_s=float(duration_s))
+    loop = _parse_loop(top.section("loop", required=True))
+    slider = parse_slider(top.section("slider", required=True))
+    trajectory = parse_trajectory(top.section("trajectory", required=True))
+    estimator = parse_estimator(top.section("estimator", required=True))
+    controller = parse_controller(top.section("controller", required=True))
+    compensator = parse_compensator(top.section("compensator", required=True))
+    actuator = parse_actuator(top.section("actuator", required=True))
+    driver_sec = top.section("driver", required=True)
+    driver = driver_from_config(driver_sec)
+    safety = _parse_safety(top.section("safety", required=True), loop)
+    log = _parse_log(top.section("log", required=True))
+    top.done()
+
+    exp = Experiment(
+        source=source,
+        yaml_text=text,
+        experiment=experiment,
+        loop=loop,
+        slider=slider,
+        trajectory=trajectory,
+        estimator=estimator,
+        controller=controller,
+        compensator=compensator,
+        actuator=actuator,
+        safety=safety,
+        log=log,
+        driver=driver,
+        driver_raw=dict(driver_sec.raw),
+    )
+    _cross_check(exp)
+    return exp
+
+
+# -- sections owned here -------------------------------------------------------------
+def _parse_experiment_section(sec: Section) -> ExperimentSection:
+    name = sec.str("name")
+    duration_s = sec.float("duration_s", gt=0.0)
+    sec.done()
+    return ExperimentSection(name=name, duration_s=duration_s)
+
+
+def _parse_loop(sec: Section) -> LoopConfig:
+    rate_hz = sec.float("rate_hz", gt=0.0, le=100_000.0)
+    period_ns = 1e9 / rate_hz
+    if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
+        raise sec.error("rate_hz", "must give a whole number of nanoseconds per tick", rate_hz)
+    priority = sec.int("priority", None, ge=1, le=99)
+    cpu = sec.int("cpu", None, ge=0)
+    if cpu is not None and cpu >= (os.cpu_count() or 1):
+        raise sec.error("cpu", f"must be a CPU of this machine (0..{(os.cpu_count() or 1) - 1})",
+                        cpu)
+    cfg = LoopConfig(
+        rate_hz=rate_hz,
+        realtime=sec.bool("realtime"),
+        spin_us=sec.int("spin_us", 0, ge=0),
+        priority=priority,
+        cpu=cpu,
+        lock_memory=sec.bool("lock_memory", False),
+        require_realtime=sec.bool("require_realtime", False),
+        max_consecutive_overruns=sec.int("max_consecutive_overruns", 10, ge=1),
+    )
+    if cfg.spin_us * 1000 >= cfg.period_ns:
+        raise sec.error("spin_us", f"must be shorter than the period ({cfg.period_ns / 1000:g} µs)",
+                        cfg.spin_us)
+    sec.done()
+    return cfg
+
+
+def _parse_safety(sec: Section, loop: LoopConfig) -> SafetyConfig:
+    x_min_m = sec.float("x_min_m")
+    x_max_m = sec.float("x_max_m")
+    if not x_max_m > x_min_m:
+        raise sec.error("x_max_m", f"must be > x_min_m ({x_min_m:g})", x_max_m)
+    max_velocity_m_s = sec.float("max_velocity_m_s", gt=0.0)
+    # An encoder cannot honestly move further in one tick than the velocity limit allows;
+    # twice that, plus 0.1 mm for quantisation and noise, is the default jump limit.
+    default_jump = 2.0 * max_velocity_m_s * loop.period_s + 1e-4
+    cfg = SafetyConfig(
+        x_min_m=x_min_m,
+        x_max_m=x_max_m,
+        max_following_error_m=sec.float("max_following_error_m", gt=0.0),
+        max_velocity_m_s=max_velocity_m_s,
+        max_encoder_jump_m=sec.float("max_encoder_jump_m", default_jump, gt=0.0),
+        saturation_is_fault=sec.bool("saturation_is_fault", False),
+        stop_policy=sec.choice("stop_policy", ("zero", "hold"), "zero"),
+        hold_s=sec.float("hold_s", 1.0, ge=0.0),
+        hold_decel_m_s2=sec.float("hold_decel_m_s2", 2.0, gt=0.0),
+    )
+    sec.done()
+    return cfg
+
+
+def _parse_log(sec: Section) -> LogConfig:
+    directory = Path(sec.str("dir")).expanduser()
+    if not directory.is_dir():
+        raise sec.error("dir", "must be an existing directory", str(directory))
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise sec.error("dir", "must be a directory this user can write", str(directory))
+    cfg = LogConfig(
+        dir=directory,
+        flush_s=sec.float("flush_s", 1.0, gt=0.0, le=60.0),
+        on_failure=sec.choice("on_failure", ("stop", "continue"), "stop"),
+        ring_ticks=sec.int("ring_ticks", 65536, ge=1024),
+    )
+    sec.done()
+    return cfg
+
+
+# -- checks across sections ----------------------------------------------------------
+def _cross_check(exp: Experiment) -> None:
+    src = exp.source
+    if exp.actuator.max_volts > DAC_MAX_VOLTS:
+        raise ConfigError(src, "actuator.max_volts",
+                          f"must be <= {DAC_MAX_VOLTS:g} (the DAC's range)", exp.actuator.max_volts)
+    if getattr(exp.compensator, "type", "") == "jacobian" and exp.driver.rho_x() is None:
+        raise ConfigError(src, "compensator.type",
+                          "jacobian needs a driver that knows its mechanism's Jacobian "
+                          f"(driver {exp.driver.type_name!r} does not)", "jacobian")
+    lo, hi = _reference_range(exp.trajectory)
+    if lo < exp.safety.x_min_m or hi > exp.safety.x_max_m:
+        raise ConfigError(src, "trajectory",
+                          f"must stay inside safety.x_min_m..x_max_m "
+                          f"({exp.safety.x_min_m:g}..{exp.safety.x_max_m:g} m)",
+                          f"{lo:g}..{hi:g} m")
+
+
+def _reference_range(trajectory_cfg: Any) -> tuple[float, float]:
+    """The reference's position range, from the config's own bound."""
+    lo, hi = trajectory_cfg.position_range_m()
+    return float(lo), float(hi)
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value

@@ -1,0 +1,87 @@
+"""Per-tick safety checks: cheap comparisons that turn a bad tick into a named fault.
+
+Checks, in the order they run each tick:
+
+=========================  ===============================================  ==========
+code                       condition                                         stop
+=========================  ===============================================  ==========
+``non_finite_measurement`` x is NaN/inf                                      zero
+``encoder_jump``           |x − x_prev| > max_encoder_jump_m in one tick     zero
+``position_limit``         x outside [x_min_m, x_max_m]                      policy
+``non_finite_command``     x̂, ẋ̂, u, τ or volts NaN/inf                       zero
+``velocity_limit``         |ẋ̂| > max_velocity_m_s                            policy
+``following_error``        |e| > max_following_error_m                       policy
+``saturation``             command clipped, only if saturation_is_fault      policy
+=========================  ===============================================  ==========
+
+"zero" faults mean the sensor (or the chain computing from it) cannot be trusted: a hold
+ramp would steer on bad data, so torque is cut at once whatever the stop policy. The loop
+adds its own faults (``overruns``, ``driver_error``, ``log_failure``).
+
+The monitor is pure: it keeps the previous position and nothing else; a fault is a return
+value (a code), never an exception. The text for the event log is built only on a fault.
+"""
+
+from __future__ import annotations
+
+import math
+
+from daemon.config import SafetyConfig
+
+#: faults after which the sensor or the chain cannot be trusted: always stop with zero
+UNTRUSTED_FAULTS = frozenset(
+    {"non_finite_measurement", "encoder_jump", "non_finite_command", "driver_error"}
+)
+
+
+class SafetyMonitor:
+    __slots__ = ("cfg", "_x_prev", "text")
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self._x_prev = math.nan
+        self.text = ""  # the message of the last fault
+
+    def reset(self, x0_m: float) -> None:
+        self._x_prev = x0_m
+        self.text = ""
+
+    def check_measurement(self, x_m: float, steps: int) -> str | None:
+        """Checks on the raw measurement; ``steps`` = ticks since the previous one."""
+        cfg = self.cfg
+        if not math.isfinite(x_m):
+            self.text = f"slider position is not finite: {x_m!r}"
+            return "non_finite_measurement"
+        jump = abs(x_m - self._x_prev)
+        self._x_prev = x_m
+        if jump > cfg.max_encoder_jump_m * steps:
+            self.text = (f"encoder jumped {jump * 1e3:.3f} mm in {steps} tick(s), limit "
+                         f"{cfg.max_encoder_jump_m * steps * 1e3:.3f} mm")
+            return "encoder_jump"
+        if x_m < cfg.x_min_m or x_m > cfg.x_max_m:
+            self.text = (f"slider at {x_m:.6f} m, outside the soft limits "
+                         f"{cfg.x_min_m:g}..{cfg.x_max_m:g} m")
+            return "position_limit"
+        return None
+
+    def check_chain(self, x_hat: float, dx_hat: float, e: float, u: float, tau: float,
+                    volts: float, saturated: bool) -> str | None:
+        """Checks on what the chain computed from it."""
+        cfg = self.cfg
+        if not (math.isfinite(x_hat) and math.isfinite(dx_hat) and math.isfinite(u)
+                and math.isfinite(tau) and math.isfinite(volts)):
+            self.text = (f"non-finite value in the control chain: x_hat={x_hat!r} "
+                         f"dx_hat={dx_hat!r} u={u!r} tau={tau!r} volts={volts!r}")
+            return "non_finite_command"
+        if abs(dx_hat) > cfg.max_velocity_m_s:
+            self.text = (f"slider velocity {dx_hat:.4f} m/s exceeds the limit "
+                         f"{cfg.max_velocity_m_s:g} m/s")
+            return "velocity_limit"
+        if abs(e) > cfg.max_following_error_m:
+            self.text = (f"following error {e * 1e3:.3f} mm exceeds the limit "
+                         f"{cfg.max_following_error_m * 1e3:g} mm")
+            return "following_error"
+        if saturated and cfg.saturation_is_fault:
+            self.text = f"command saturated at {volts:+.3f} V (saturation_is_fault: true)"
+            return "saturation"
+        return None

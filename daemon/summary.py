@@ -1,0 +1,150 @@
+"""The run summary: one dict (``--json``) and its human text, built the same way by
+``sliderctl run`` (from the loop's in-memory columns) and ``sliderctl replay`` (from the
+log's tick records), so both agree to the last digit on the same run.
+
+Everything that can be derived from the tick columns is derived from them (metrics,
+saturations, overruns, skipped ticks, timing percentiles); the rest — why the run ended,
+what the logger lost, what real-time set-up was refused — are the run's facts, which the
+loop knows and writes into the log's ``sliderctl.summary`` metadata record.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from daemon.log.record import TickFlag
+from daemon.loop.timing_stats import histogram, percentiles_us
+from daemon.metrics import tracking_metrics
+
+#: exit codes (DESIGN.md §8)
+EXIT_COMPLETED = 0
+EXIT_USAGE = 2
+EXIT_FAULT = 3
+EXIT_DRIVER = 4
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+
+@dataclass
+class RunFacts:
+    """What the loop knows that the tick columns do not say."""
+
+    experiment: str
+    controller: str
+    exit_reason: str
+    exit_code: int
+    log_path: str
+    period_s: float
+    reference_period_s: float | None
+    duration_s: float                  # planned tracking duration (metrics windows)
+    dropped_log_records: int = 0
+    dropped_log_events: int = 0
+    log_failure: str = ""
+    faults: list[dict] = field(default_factory=list)
+    realtime: list[dict] = field(default_factory=list)
+    gc_collections: int = 0
+    state: str = "stopped"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def summarize(
+    t_s: np.ndarray,
+    k: np.ndarray,
+    e_m: np.ndarray,
+    flags: np.ndarray,
+    wake_latency_ns: np.ndarray,
+    compute_ns: np.ndarray,
+    facts: RunFacts,
+) -> dict:
+    """The summary dict; keys are the product's JSON interface (README, docs)."""
+    flags = np.asarray(flags, dtype=np.uint64)
+    k = np.asarray(k, dtype=np.int64)
+    metrics = tracking_metrics(
+        t_s, k, e_m, flags,
+        period_s=facts.period_s,
+        reference_period_s=facts.reference_period_s,
+        duration_s=facts.duration_s,
+    )
+    n = int(k.size)
+    skipped = int(np.sum(np.diff(k) - 1)) if n > 1 else 0
+
+    def count(bit: int) -> int:
+        return int(np.count_nonzero(flags & np.uint64(bit)))
+
+    return {
+        "experiment": facts.experiment,
+        "controller": facts.controller,
+        "ticks": n,
+        "duration_s": _round((int(k[-1]) + 1) * facts.period_s) if n else 0.0,
+        "rms_error_m": metrics.rms_error_m,
+        "max_abs_error_m": metrics.max_abs_error_m,
+        "ise_per_period": metrics.ise_per_period,
+        "ise_total": metrics.ise_total,
+        "saturated_ticks": count(TickFlag.SATURATED),
+        "comp_floor_ticks": count(TickFlag.COMP_FLOOR),
+        "overruns": count(TickFlag.OVERRUN),
+        "skipped_ticks": skipped,
+        "wake_latency_us": percentiles_us(np.asarray(wake_latency_ns)),
+        "compute_us": percentiles_us(np.asarray(compute_ns)),
+        "dropped_log_records": facts.dropped_log_records,
+        "dropped_log_events": facts.dropped_log_events,
+        "log_failure": facts.log_failure,
+        "faults": facts.faults,
+        "realtime": facts.realtime,
+        "gc_collections": facts.gc_collections,
+        "exit_reason": facts.exit_reason,
+        "exit_code": facts.exit_code,
+        "log_path": facts.log_path,
+    }
+
+
+def timing_histograms(wake_latency_ns: np.ndarray, compute_ns: np.ndarray) -> dict:
+    """Histograms of the two timing columns, for the log's summary record."""
+    return {
+        "wake_latency": histogram(np.asarray(wake_latency_ns)),
+        "compute": histogram(np.asarray(compute_ns)),
+    }
+
+
+def format_summary(s: dict) -> str:
+    """The human summary printed after a run (and by replay)."""
+
+    def mm(v: float) -> str:
+        return "n/a" if not math.isfinite(v) else f"{v * 1e3:.4f} mm"
+
+    def pct(d: dict) -> str:
+        return (f"p50 {d['p50']:.1f}  p99 {d['p99']:.1f}  p99.9 {d['p999']:.1f}  "
+                f"max {d['max']:.1f} µs")
+
+    ise = s["ise_per_period"]
+    lines = [
+        f"experiment   {s['experiment']}  ({s['controller']})",
+        f"ticks        {s['ticks']}  ({s['duration_s']:g} s)",
+        f"error        RMS {mm(s['rms_error_m'])}   max |e| {mm(s['max_abs_error_m'])}"
+        "   (after the start-up blend)",
+        "ISE/period   " + (" ".join(f"{v:.4g}" for v in ise) if ise else "n/a")
+        + f"   total {s['ise_total']:.4g}   (k = 100)",
+        f"saturated    {s['saturated_ticks']} ticks"
+        + (f"   compensator floor {s['comp_floor_ticks']} ticks" if s["comp_floor_ticks"] else ""),
+        f"overruns     {s['overruns']}   skipped ticks {s['skipped_ticks']}",
+        f"wake         {pct(s['wake_latency_us'])}",
+        f"compute      {pct(s['compute_us'])}",
+        f"log          {s['log_path']}   dropped records {s['dropped_log_records']}"
+        + (f"   LOGGER FAILED: {s['log_failure']}" if s["log_failure"] else ""),
+    ]
+    refused = [r for r in s["realtime"] if not r.get("ok", True)]
+    for r in refused:
+        lines.append(f"realtime     {r['name']} refused: {r['detail']}")
+    for f in s["faults"]:
+        lines.append(f"FAULT        {f['code']} at t = {f['t']:.4f} s: {f['text']}")
+    lines.append(f"exit         {s['exit_reason']} (exit code {s['exit_code']})")
+    return "\n".join(lines)
+
+
+def _round(v: float) -> float:
+    return float(f"{v:.9g}")
