@@ -1,0 +1,88 @@
+"""The PID baseline of the paper's experiment (eq. 32), discretised and limited.
+
+    u(s) = (Kp + Ki/s + Kd·N·s/(s + N))·e(s)                           (eq. 32)
+
+tuned (paper §VI) on the linearised inverted-Whitworth model eq. 31
+``ÿ = −0.0281396·y + 0.253427·w`` whose input ``w`` is the amplifier volts: the PID's
+output is the written value (use it with ``compensator: {type: none}`` and
+``actuator.newton_metres_per_volt: 1``).
+
+Discretisation: backward Euler, ``s → (1 − z⁻¹)/dt``, for both dynamic terms:
+
+    I_k = I_{k−1} + Ki·dt·e_k
+    D_k = (D_{k−1} + Kd·N·(e_k − e_{k−1})) / (1 + N·dt)
+
+Why backward Euler: the filter pole ``1/(1 + N·dt)`` lies in (0, 1) for every ``dt``, so
+the derivative is stable and never alternates sign. Forward Euler's pole ``1 − N·dt`` is
+unstable for ``N·dt > 2`` and rings near it; the paper's N = 1391.169 rad/s at 1 kHz is
+``N·dt = 1.39`` (pole −0.39), and a skipped tick doubles dt. Tustin's pole
+``(1 − N·dt/2)/(1 + N·dt/2)`` is stable but negative (ringing) for ``N·dt > 2``. The
+derivative acts on the error itself, as eq. 32 does; the estimator's ``ė`` is not used.
+On the first tick after ``reset()`` the previous error is taken equal to the current one
+(no derivative kick).
+
+Output limit and anti-windup: ``|u| ≤ output_limit``, with *conditional integration*
+(the clamping of MATLAB's PID block): the integrator does not take the step that would
+push an output already beyond the limit further out; it still integrates back. The
+P, I and D terms of the last tick are ``p_term``, ``i_term``, ``d_term``; ``saturated``
+says whether the limit clipped ``u``.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+class Pid:
+    """Discrete PID with filtered derivative and clamping anti-windup (module doc)."""
+
+    def __init__(
+        self, kp: float, ki: float, kd: float, filter_n_rad_s: float, output_limit: float
+    ) -> None:
+        self.kp = kp
+        self.ki = ki
+        self.kd = kd
+        self.filter_n_rad_s = filter_n_rad_s
+        self.output_limit = output_limit
+        self._kd_n = kd * filter_n_rad_s
+        self.s = 0.0
+        self.b_used = math.nan  # the PID does not use the design model's b
+        self.reset()
+
+    def reset(self) -> None:
+        self._first = True
+        self._e_prev = 0.0
+        self.p_term = 0.0
+        self.i_term = 0.0
+        self.d_term = 0.0
+        self.saturated = False
+
+    @property
+    def components(self) -> tuple[float, float, float]:
+        """``(p, i, d)`` of the last tick."""
+        return self.p_term, self.i_term, self.d_term
+
+    def update(self, e_m: float, de_m_s: float, ddr_m_s2: float, dt_s: float) -> float:
+        if self._first:
+            self._e_prev = e_m
+            self._first = False
+        p = self.kp * e_m
+        d = (self.d_term + self._kd_n * (e_m - self._e_prev)) / (1.0 + self.filter_n_rad_s * dt_s)
+        self._e_prev = e_m
+        i = self.i_term + self.ki * dt_s * e_m
+        u = p + i + d
+        limit = self.output_limit
+        if (u > limit and e_m > 0.0) or (u < -limit and e_m < 0.0):
+            i = self.i_term  # would wind further into the limit: hold the integrator
+            u = p + i + d
+        self.p_term = p
+        self.i_term = i
+        self.d_term = d
+        self.saturated = True
+        if u > limit:
+            u = limit
+        elif u < -limit:
+            u = -limit
+        else:
+            self.saturated = False
+        return u

@@ -1,0 +1,182 @@
+"""Gains from the slider model (paper §V): ``sliderctl tune``.
+
+From the mass ``m`` (so ``b = 1/m``), the pole-placement target ``(ωn, ξ)``, the sliding
+pole ``λ`` and the disturbance bound ``|d|`` [m/s²] (``g`` for a vertical slider):
+
+- pole placement (eqs. 13–14): ``k1 = ωn², k2 = 2ξωn``, the error system
+  ``ë + k2·ė + k1·e = 0`` has the poles ``−ξωn ± ωn·√(ξ² − 1)``;
+- sliding surface (Ackermann–Utkin [28]): ``C = e₂ᵀ·[B AB]⁻¹·(A + λI) = [λ/b, 1/b]``,
+  ``C·B = 1``, sliding dynamics ``ė = −λ·e``;
+- ``F = B⁺·D·|d| = |d|/b`` [N] (eq. 15) and the suggested switching gain
+  ``K = F + K0`` with ``K0 = margin/b``, i.e. ``K = (|d| + margin)/b``.
+
+K's margin is an acceleration [m/s²] because ``K/m`` is the acceleration authority the
+switching term has beyond the equivalent control; it must dominate whatever
+acceleration the model leaves out (friction, the error in b, the reference's
+unmodelled part). The default 0.2 m/s² reproduces the paper's rig choice
+(m = 4.5e-4 kg, |d| = g: F = 0.0044 → K = 0.0045). For the paper's simulation
+(m = 1 kg, no disturbance) F = 0 and the paper took K = 1 from the reference bound
+``‖r‖ ≤ 1``: that is ``margin = 1 m/s²`` here (K = (0 + 1)/1).
+
+Both gains are computed with Ackermann's formula (numpy), the closed forms above are
+what the controllers use; the tests hold one against the other. Preconditions are
+checked first, with an error that names the parameter (python-control ``statefbk``
+style): the model is controllable iff ``b ≠ 0`` (eq. 11), which ``m > 0`` ensures.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from drivers.errors import ConfigError
+
+#: default K margin [m/s²] (see module doc)
+DEFAULT_MARGIN_M_S2 = 0.2
+
+
+class TuningError(ConfigError):
+    """A tuning input is invalid; formats as ``tune: <parameter>: <expected>, got <x>``."""
+
+    def __init__(self, parameter: str, expected: str, found: object = None) -> None:
+        super().__init__("tune", parameter, expected, found)
+
+
+@dataclass(frozen=True, slots=True)
+class Tuning:
+    """The gains of paper §V for one slider model (see module doc)."""
+
+    mass_kg: float
+    b: float                      # 1/m [1/kg]
+    wn_rad_s: float
+    zeta: float
+    pole: float                   # λ: the sliding pole is −λ [1/s]
+    disturbance_m_s2: float       # |d|
+    margin_m_s2: float
+    k1: float                     # [1/s²]
+    k2: float                     # [1/s]
+    C: tuple[float, float]        # sliding surface [λ/b, 1/b]
+    F: float                      # |d|/b [N]
+    K: float                      # suggested switching gain [N]
+    error_poles: tuple[complex, complex]  # roots of s² + k2·s + k1
+
+
+def _ackermann_row(a: np.ndarray, b_col: np.ndarray, poly: tuple[float, ...]) -> np.ndarray:
+    """``e_nᵀ·[B AB … Aⁿ⁻¹B]⁻¹·p(A)`` with ``p(s) = Σ poly[i]·sⁱ`` (Ackermann's formula;
+    with deg p = n − 1 it is Ackermann–Utkin's sliding-surface row)."""
+    n = a.shape[0]
+    ctrb = np.hstack([np.linalg.matrix_power(a, i) @ b_col for i in range(n)])
+    p_of_a = sum(c * np.linalg.matrix_power(a, i) for i, c in enumerate(poly))
+    last_row = np.linalg.solve(ctrb.T, np.eye(n)[:, -1])  # e_nᵀ·𝒞⁻¹, as a column
+    return last_row @ p_of_a
+
+
+def _positive(name: str, value: float | None, hint: str = "") -> float:
+    if value is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TuningError(name, "must be a number" + hint, value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise TuningError(name, "must be a finite number > 0" + hint, value)
+    return float(value)
+
+
+def tune(
+    mass_kg: float,
+    *,
+    zeta: float,
+    pole: float,
+    wn2: float | None = None,
+    wn: float | None = None,
+    disturbance_m_s2: float | None = None,
+    margin_m_s2: float = DEFAULT_MARGIN_M_S2,
+) -> Tuning:
+    """Pole-placement gains, SMC surface and gain for ``m·ẍ + v = u`` (paper §V).
+
+    Give exactly one of ``wn2`` (ωn² [rad²/s²], the paper's form) and ``wn`` [rad/s].
+    ``pole`` is the magnitude λ > 0 (the paper writes "λ = −5"). ``disturbance_m_s2`` is
+    ``|d|`` (None or 0: no disturbance). Raises :class:`TuningError` naming the
+    parameter when an input is invalid.
+
+    >>> t = tune(4.5e-4, wn2=40, zeta=1, pole=5, disturbance_m_s2=9.81)
+    >>> round(t.k1, 3), round(t.k2, 2), [round(c, 5) for c in t.C], round(t.F, 4)
+    (40.0, 12.65, [0.00225, 0.00045], 0.0044)
+    """
+    mass_kg = _positive("mass_kg", mass_kg)
+    if (wn2 is None) == (wn is None):
+        raise TuningError("wn2", "give exactly one of wn2 and wn", "both" if wn2 else "neither")
+    wn_rad_s = math.sqrt(_positive("wn2", wn2)) if wn is None else _positive("wn", wn)
+    zeta = _positive("zeta", zeta)
+    if isinstance(pole, (int, float)) and not isinstance(pole, bool) and pole < 0:
+        raise TuningError(
+            "pole", "must be > 0: it is the magnitude λ of the sliding pole −λ "
+            "(the paper's 'λ = −5' is pole 5)", pole,
+        )
+    pole = _positive("pole", pole)
+    dist = 0.0 if disturbance_m_s2 is None else disturbance_m_s2
+    if isinstance(dist, bool) or not isinstance(dist, (int, float)) or not dist >= 0.0:
+        raise TuningError("disturbance_m_s2", "must be a number >= 0 (the bound |d|)", dist)
+    if isinstance(margin_m_s2, bool) or not isinstance(margin_m_s2, (int, float)) \
+            or not margin_m_s2 >= 0.0 or not math.isfinite(margin_m_s2):
+        raise TuningError("margin_m_s2", "must be a finite number >= 0", margin_m_s2)
+
+    b = 1.0 / mass_kg
+    a = np.array([[0.0, 1.0], [0.0, 0.0]])
+    # pole placement on the error system with the input normalised by b (eq. 13's 1/b)
+    k1, k2 = _ackermann_row(a, np.array([[0.0], [1.0]]), (wn_rad_s**2, 2 * zeta * wn_rad_s, 1.0))
+    c1, c2 = _ackermann_row(a, np.array([[0.0], [b]]), (pole, 1.0))
+    # closed form (a double root is exact here; numpy.roots would split it by ~1e-8)
+    root = wn_rad_s * cmath.sqrt(zeta * zeta - 1.0)
+    poles = (-zeta * wn_rad_s - root, -zeta * wn_rad_s + root)
+    return Tuning(
+        mass_kg=mass_kg,
+        b=b,
+        wn_rad_s=wn_rad_s,
+        zeta=zeta,
+        pole=pole,
+        disturbance_m_s2=float(dist),
+        margin_m_s2=float(margin_m_s2),
+        k1=float(k1),
+        k2=float(k2),
+        C=(float(c1), float(c2)),
+        F=float(dist) / b,
+        K=(float(dist) + float(margin_m_s2)) / b,
+        error_poles=(poles[0], poles[1]),
+    )
+
+
+def _pole_text(z: complex) -> str:
+    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
+        return f"{z.real:.6g}"
+    return f"{z.real:.6g}{z.imag:+.6g}j"
+
+
+def format_tuning(t: Tuning) -> str:
+    """Human-readable report, ending with config snippets to paste."""
+    lines = [
+        f"slider model    m = {t.mass_kg:.6g} kg, b = 1/m = {t.b:.6g} 1/kg, "
+        f"|d| = {t.disturbance_m_s2:.6g} m/s^2",
+        f"pole placement  wn = {t.wn_rad_s:.6g} rad/s (wn^2 = {t.wn_rad_s**2:.6g}), "
+        f"zeta = {t.zeta:.6g}",
+        f"                k1 = {t.k1:.6g}, k2 = {t.k2:.6g}   "
+        f"error poles {', '.join(_pole_text(z) for z in t.error_poles)}",
+        f"sliding mode    pole = {t.pole:.6g} (sliding pole -{t.pole:.6g}, e decays as "
+        f"exp(-{t.pole:.6g} t))",
+        f"                C = [{t.C[0]:.6g}, {t.C[1]:.6g}]   (C.B = 1)",
+        f"                F = |d|/b = {t.F:.6g} N",
+        f"                K = (|d| + margin)/b = {t.K:.6g} N   "
+        f"(margin {t.margin_m_s2:.6g} m/s^2)",
+        "config:",
+        f"  controller: {{type: pole_placement, k1: {t.k1:.6g}, k2: {t.k2:.6g}}}",
+        f"  controller: {{type: sliding_mode, pole: {t.pole:.6g}, gain: {t.K:.6g}}}",
+    ]
+    return "\n".join(lines)
+
+
+def tuning_to_dict(t: Tuning) -> dict[str, object]:
+    """JSON-ready dict (poles as ``[re, im]`` pairs, C as a list)."""
+    out = asdict(t)
+    out["C"] = list(t.C)
+    out["error_poles"] = [[z.real, z.imag] for z in t.error_poles]
+    return out
