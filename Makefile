@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml
 
 ## run the paper's Whitworth pole-placement experiment on the simulated rig
 run: $(STAMP)
+	mkdir -p logs
 	$(BIN)/sliderctl run $(CONFIG)
 
 ## lint, then the whole test suite

@@ -34,8 +34,10 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run an experiment")
     run.add_argument("config", help="experiment YAML file")
-    run.add_argument("--duration", type=float, metavar="S", help="override experiment.duration_s")
-    run.add_argument("--log", metavar="PATH", help="MCAP log file (default: log.dir/NAME-TIME.mcap)")
+    run.add_argument("--duration", type=float, metavar="S",
+                     help="override experiment.duration_s")
+    run.add_argument("--log", metavar="PATH",
+                     help="MCAP log file (default: log.dir/NAME-TIME-PID.mcap)")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     run.add_argument("--no-status", action="store_true", help="no status line while running")
 
@@ -125,7 +127,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     exp = _load(args.config)
-    print(f"{args.config}: ok — {exp.experiment.name}: {exp.controller.type} at "
+    print(f"{args.config}: ok — {exp.experiment.name}: {exp.controller_type} at "
           f"{exp.loop.rate_hz:g} Hz for {exp.experiment.duration_s:g} s on "
           f"{exp.driver.describe()}")
     return 0
@@ -134,12 +136,9 @@ def _check(args: argparse.Namespace) -> int:
 def _tune(args: argparse.Namespace) -> int:
     from daemon.control.tuning import format_tuning, tune, tuning_to_dict
 
-    try:
-        result = tune(mass_kg=args.mass, wn2=args.wn2, wn=args.wn, zeta=args.zeta,
-                      pole=args.pole, disturbance=args.disturbance)
-    except ValueError as exc:
-        print(f"sliderctl tune: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    # a bad value raises TuningError (a ConfigError: exit 2 with the parameter named)
+    result = tune(args.mass, wn2=args.wn2, wn=args.wn, zeta=args.zeta, pole=args.pole,
+                  disturbance_m_s2=args.disturbance)
     if args.json:
         print(json.dumps(tuning_to_dict(result)))
     else:

@@ -30,6 +30,7 @@ from daemon.control import (
     parse_slider,
     parse_trajectory,
 )
+from daemon.control.compensator import JacobianCompensatorConfig
 from drivers import Driver, driver_from_config, register_backend
 from drivers.config_fields import Section
 from drivers.errors import ConfigError
@@ -115,6 +116,7 @@ class Experiment:
     trajectory: Any
     estimator: Any
     controller: Any
+    controller_type: str        # pole_placement | sliding_mode | pid
     compensator: Any
     actuator: Any
     safety: SafetyConfig
@@ -169,7 +171,8 @@ def parse_experiment(text: str, *, source: str, duration_s: float | None = None)
     slider = parse_slider(top.section("slider", required=True))
     trajectory = parse_trajectory(top.section("trajectory", required=True))
     estimator = parse_estimator(top.section("estimator", required=True))
-    controller = parse_controller(top.section("controller", required=True))
+    controller_sec = top.section("controller", required=True)
+    controller = parse_controller(controller_sec)
     compensator = parse_compensator(top.section("compensator", required=True))
     actuator = parse_actuator(top.section("actuator", required=True))
     driver_sec = top.section("driver", required=True)
@@ -187,6 +190,7 @@ def parse_experiment(text: str, *, source: str, duration_s: float | None = None)
         trajectory=trajectory,
         estimator=estimator,
         controller=controller,
+        controller_type=str(controller_sec.raw["type"]),
         compensator=compensator,
         actuator=actuator,
         safety=safety,
@@ -279,7 +283,7 @@ def _cross_check(exp: Experiment) -> None:
     if exp.actuator.max_volts > DAC_MAX_VOLTS:
         raise ConfigError(src, "actuator.max_volts",
                           f"must be <= {DAC_MAX_VOLTS:g} (the DAC's range)", exp.actuator.max_volts)
-    if getattr(exp.compensator, "type", "") == "jacobian" and exp.driver.rho_x() is None:
+    if isinstance(exp.compensator, JacobianCompensatorConfig) and exp.driver.rho_x() is None:
         raise ConfigError(src, "compensator.type",
                           "jacobian needs a driver that knows its mechanism's Jacobian "
                           f"(driver {exp.driver.type_name!r} does not)", "jacobian")
@@ -292,9 +296,14 @@ def _cross_check(exp: Experiment) -> None:
 
 
 def _reference_range(trajectory_cfg: Any) -> tuple[float, float]:
-    """The reference's position range, from the config's own bound."""
-    lo, hi = trajectory_cfg.position_range_m()
-    return float(lo), float(hi)
+    """The shape's position range (the blend only moves between x0 and the shape)."""
+    shape = trajectory_cfg.shape
+    if hasattr(shape, "amplitude_m"):
+        return shape.offset_m - abs(shape.amplitude_m), shape.offset_m + abs(shape.amplitude_m)
+    if hasattr(shape, "position_m"):
+        return shape.position_m, shape.position_m
+    # min-jerk rest-to-rest quintics never overshoot their end points
+    return min(shape.waypoints_m), max(shape.waypoints_m)
 
 
 def _plain(value: Any) -> Any:

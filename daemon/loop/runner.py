@@ -105,7 +105,7 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
     notify = SdNotify.from_env()
     facts = RunFacts(
         experiment=exp.experiment.name,
-        controller=exp.controller.type,
+        controller=exp.controller_type,
         exit_reason="not started",
         exit_code=EXIT_DRIVER,
         log_path=str(log_path),
@@ -267,6 +267,19 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
 
         # -- stop requests: end of the experiment, signals, logger failure ---------------
         if phase == _RUNNING and k >= end_k:
+            if not policy_hold:
+                # the end of the grid: the safe output at the deadline, and no tick record
+                # (a 10 s run at 1 kHz is 10 000 ticks)
+                try:
+                    write(safe_volts, slot.woke_ns - t0)
+                except DriverError as exc:
+                    _fault(facts, runlog, "driver_error", str(exc), t_s, k)
+                    facts.exit_reason, facts.exit_code = f"driver_error: {exc}", EXIT_DRIVER
+                    break
+                facts.exit_reason, facts.exit_code = "completed", EXIT_COMPLETED
+                runlog.push_event(t_s_ns(t_s), k, Level.INFO, "completed",
+                                  "experiment completed; safe output written")
+                break
             stop_reason = "completed"
         if stop.count != signals_seen:
             signals_seen = stop.count
@@ -295,6 +308,10 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
             break
         x = m.x_m
         q = m.q_rad
+        if k_prev < 0:
+            # the chain starts from the first tick's own measurement, so replay --verify
+            # can restart it from the log alone
+            chain.reset(x)
         if fault is None:
             fault = check_measurement(x, steps)
         if phase == _RUNNING:
@@ -327,10 +344,11 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
             if stop_reason == "completed":
                 facts.exit_reason, facts.exit_code = "completed", EXIT_COMPLETED
             if policy_hold and not zero_now:
-                ramp = HoldRamp(t_s, r, dr, ddr, decel_m_s2=hold_decel, hold_s=hold_s)
-                hold_end_k = k + math.ceil(ramp.end_s(t_s) * loop_cfg.rate_hz) \
-                    if hasattr(ramp, "end_s") else k + math.ceil(
-                        (ramp.duration_s + hold_s) * loop_cfg.rate_hz)
+                # from where the slider is (a fault may have left it behind its
+                # reference), keeping the reference acceleration so the feed-forward
+                # does not step
+                ramp = HoldRamp(chain.x_hat, chain.dx_hat, ddr, t_s, hold_decel)
+                hold_end_k = k + math.ceil((ramp.duration_s + hold_s) * loop_cfg.rate_hz)
                 phase = _HOLDING
                 if facts.state == "running":
                     facts.state = "stopping"

@@ -1,0 +1,59 @@
+"""Shared test helpers: the fake driver's registration and experiment builders."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+
+from drivers import register_backend
+
+register_backend("fake", "fakes", "FakeDriver")
+
+REPO = Path(__file__).resolve().parent.parent
+
+#: a small experiment on the fake double integrator: m = 1 kg, τ = u (ρ̂x = 1), 1 N·m/V
+BASE_EXPERIMENT: dict = {
+    "experiment": {"name": "fake_pp", "duration_s": 1.0},
+    "loop": {"rate_hz": 1000, "realtime": False},
+    "slider": {"mass_kg": 1.0, "gravity": False},
+    "trajectory": {"type": "sine", "offset_m": 0.0, "amplitude_m": 0.01,
+                   "frequency_hz": 1.0, "blend_s": 0.2},
+    "estimator": {"type": "finite_difference"},
+    "controller": {"type": "pole_placement", "wn2": 400.0, "zeta": 1.0},
+    "compensator": {"type": "constant", "rho_hat_m_per_rad": 1.0},
+    "actuator": {"newton_metres_per_volt": 1.0, "max_volts": 10.0},
+    "driver": {"type": "fake", "gain": 1.0},
+    "safety": {"x_min_m": -0.1, "x_max_m": 0.1, "max_following_error_m": 0.02,
+               "max_velocity_m_s": 1.0},
+    "log": {"dir": "."},
+}
+
+
+def deep_update(base: dict, changes: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_update(out[key], value)
+        elif value is None:
+            out.pop(key, None)
+        else:
+            out[key] = value
+    return out
+
+
+@pytest.fixture
+def experiment_file(tmp_path: Path):
+    """Write BASE_EXPERIMENT with changes to tmp_path/NAME.yaml; log.dir = tmp_path."""
+
+    def make(changes: dict | None = None, name: str = "exp.yaml",
+             base: dict | None = None) -> Path:
+        data = deep_update(base or BASE_EXPERIMENT, {"log": {"dir": str(tmp_path)}})
+        data = deep_update(data, changes or {})
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        return path
+
+    return make

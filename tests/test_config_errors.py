@@ -1,0 +1,89 @@
+"""Bad configs: each gives one clear message naming file, key path, expectation and the
+value found, exits 2 through the CLI, and nothing is opened or driven."""
+
+from __future__ import annotations
+
+import pytest
+
+from daemon.cli import main
+from daemon.config import load_experiment
+from drivers.errors import ConfigError
+
+# (changes to the base experiment, the exact message after "exp.yaml: ")
+BAD_CONFIGS = [
+    ({"controller": {"type": "pole_placement", "wn2": None, "zeta": None, "k1": -3, "k2": 5}},
+     "controller.k1: must be > 0, got -3"),
+    ({"loop": {"rate_hz": "1000"}}, "loop.rate_hz: must be a number, got '1000'"),
+    ({"loop": {"rate_hz": 3000}},
+     "loop.rate_hz: must give a whole number of nanoseconds per tick, got 3000.0"),
+    ({"loop": {"ratehz": 1000}}, "loop.ratehz: unknown key"),
+    ({"loop": {"spin_us": 1000}},
+     "loop.spin_us: must be shorter than the period (1000 µs), got 1000"),
+    ({"experiment": {"duration_s": 0}}, "experiment.duration_s: must be > 0, got 0.0"),
+    ({"experiment": {"name": None}}, "experiment.name: is required"),
+    ({"safety": {"x_max_m": -0.2}}, "safety.x_max_m: must be > x_min_m (-0.1), got -0.2"),
+    ({"safety": {"stop_policy": "brake"}},
+     "safety.stop_policy: must be one of zero, hold, got 'brake'"),
+    ({"actuator": {"max_volts": 12.0}},
+     "actuator.max_volts: must be <= 10 (the DAC's range), got 12.0"),
+    ({"trajectory": {"amplitude_m": 0.5}},
+     "trajectory: must stay inside safety.x_min_m..x_max_m (-0.1..0.1 m), got '-0.5..0.5 m'"),
+    ({"driver": {"type": "sensoray"}}, "driver.type: must be one of"),
+    ({"log": {"dir": "/nonexistent/dir"}},
+     "log.dir: must be an existing directory, got '/nonexistent/dir'"),
+    ({"surprise": 1}, "surprise: unknown key"),
+]
+
+
+def _known_prefix(message: str) -> str:
+    return message.split(" (known here")[0]
+
+
+@pytest.mark.parametrize("changes, expected", BAD_CONFIGS)
+def test_bad_config_message(experiment_file, changes, expected):
+    path = experiment_file(changes)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    message = _known_prefix(str(info.value))
+    assert message.startswith("exp.yaml: " + expected), message
+
+
+@pytest.mark.parametrize("changes, expected", BAD_CONFIGS[:3])
+def test_cli_exits_2_and_names_the_key(experiment_file, capsys, changes, expected):
+    path = experiment_file(changes)
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert expected.split(":")[0] in err
+
+
+def test_bad_config_drives_nothing(experiment_file, monkeypatch):
+    """A config invalid in its last section must not have opened the driver."""
+    from fakes import FakeDriver
+
+    opened = []
+    monkeypatch.setattr(FakeDriver, "_open", lambda self: opened.append(self))
+    path = experiment_file({"log": {"dir": "/nonexistent/dir"}})
+    assert main(["run", str(path)]) == 2
+    assert opened == []
+
+
+def test_not_yaml(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("experiment: {name: x\n")
+    with pytest.raises(ConfigError, match=r"^broken.yaml: is not valid YAML \(line 2"):
+        load_experiment(path)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_experiment(tmp_path / "nope.yaml")
+
+
+def test_shipped_configs_validate():
+    from conftest import REPO
+
+    configs = sorted((REPO / "config").glob("*.yaml"))
+    assert len(configs) >= 6
+    for path in configs:
+        exp = load_experiment(path)
+        assert exp.experiment.duration_s > 0

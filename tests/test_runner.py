@@ -1,0 +1,157 @@
+"""The loop end to end on the fake plant: closed-loop oracle, every exit path writes the
+safe output, stop policies, overruns."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from daemon.log.reader import read_log
+
+from daemon.config import load_experiment
+from daemon.log.record import TickFlag
+from daemon.loop.runner import run_experiment
+
+
+def _run(experiment_file, changes=None, **kw):
+    exp = load_experiment(experiment_file(changes))
+    result = run_experiment(exp, status=False, **kw)
+    return exp, result
+
+
+def _ticks(result):
+    return read_log(result.summary["log_path"]).ticks
+
+
+def test_completed_run_summary_and_safe_close(experiment_file):
+    exp, result = _run(experiment_file)
+    s = result.summary
+    assert result.exit_code == 0 and s["exit_reason"] == "completed"
+    assert s["ticks"] == 1000 and s["duration_s"] == 1.0
+    assert s["dropped_log_records"] == 0
+    drv = exp.driver
+    # the last thing the driver saw: the safe output, then close
+    assert drv.events[-2:] == ["safe", "close"]
+    ticks = _ticks(result)
+    assert np.array_equal(ticks["k"], np.arange(1000))
+    assert s["rms_error_m"] < 1e-4
+
+
+def test_pole_placement_oracle_under_unmodelled_disturbance(experiment_file):
+    """ë + k2·ė + k1·e = −a for a constant unmodelled acceleration a: with ξ = 1,
+    e(t) = −(a/k1)·(1 − e^{−ωn·t}(1 + ωn·t))."""
+    a, wn = 1.0, 20.0
+    _, result = _run(experiment_file, {
+        "trajectory": {"type": "constant", "position_m": 0.0, "offset_m": None,
+                       "amplitude_m": None, "frequency_hz": None, "blend_s": 0.0},
+        "driver": {"accel_m_s2": a},
+        "controller": {"wn2": wn * wn, "zeta": 1.0},
+    })
+    ticks = _ticks(result)
+    t = ticks["t"]
+    expected = -(a / wn**2) * (1.0 - np.exp(-wn * t) * (1.0 + wn * t))
+    err = np.max(np.abs(ticks["e"] - expected))
+    # a 1 ms raw finite difference lags the velocity by half a tick: small, not zero
+    assert err < 0.03 * a / wn**2, err
+    assert ticks["e"][-1] == pytest.approx(-a / wn**2, rel=0.01)
+
+
+@pytest.mark.parametrize("fault, code, exit_code", [
+    ("read_error", "driver_error", 4),
+    ("write_error", "driver_error", 4),
+    ("nan", "non_finite_measurement", 3),
+    ("jump", "encoder_jump", 3),
+])
+def test_fault_paths_write_safe_output(experiment_file, fault, code, exit_code):
+    exp, result = _run(experiment_file, {"driver": {"fault": fault, "fault_tick": 200},
+                                         "safety": {"stop_policy": "hold"}})
+    s = result.summary
+    assert result.exit_code == exit_code
+    assert s["faults"][0]["code"] == code
+    drv = exp.driver
+    assert drv.events[-2:] == ["safe", "close"]
+    # untrusted sensor or driver: torque cut at once, no hold ramp after the fault tick
+    assert all(v == 0.0 for _, v in drv.writes[201:])
+    assert s["ticks"] <= 201
+
+
+def test_exception_anywhere_still_writes_safe_output(experiment_file):
+    exp, result = _run(experiment_file, {"driver": {"fault": "exception", "fault_tick": 50}})
+    assert result.exit_code == 3
+    assert result.summary["exit_reason"].startswith("exception: RuntimeError")
+    assert exp.driver.events[-2:] == ["safe", "close"]
+
+
+def test_following_error_fault_with_hold_policy(experiment_file):
+    """A policy fault under `hold` ramps the reference to rest from where the slider is,
+    holds, then zero; the run stops with exit 3 and the cause named."""
+    exp, result = _run(experiment_file, {
+        "driver": {"accel_m_s2": 30.0},  # unmodelled: e → −30/400 = −75 mm
+        "safety": {"stop_policy": "hold", "hold_s": 0.2, "max_following_error_m": 0.01},
+    })
+    s = result.summary
+    assert result.exit_code == 3 and s["faults"][0]["code"] == "following_error"
+    ticks = _ticks(result)
+    stopping = (ticks["flags"] & TickFlag.STOPPING) != 0
+    assert stopping.any()
+    # the following error trips again during the hold: that one stops with zero at once
+    assert ticks["flags"][-1] & TickFlag.SAFE_OUTPUT
+
+
+def test_hold_vs_zero_on_completion(experiment_file):
+    zero_exp, zero = _run(experiment_file, {"safety": {"stop_policy": "zero"}})
+    _, hold = _run(experiment_file, {"safety": {"stop_policy": "hold", "hold_s": 0.3}})
+    tz, th = _ticks(zero), _ticks(hold)
+    # zero: the grid ends at the duration, where the safe output is written
+    assert tz["k"][-1] == 999 and tz["volts"][-1] != 0.0
+    assert zero_exp.driver.writes[-1] == (1_000_000_000, 0.0)
+    # hold: the ramp and the hold run past the duration, the reference comes to rest
+    assert th["k"][-1] > 1000 + 300
+    after = th[th["k"] > 1000]
+    assert np.all(after["flags"] & TickFlag.STOPPING)
+    rest = after[-50:]
+    assert np.ptp(rest["r"]) == 0.0 and np.all(rest["dr"] == 0.0)
+    assert hold.exit_code == zero.exit_code == 0
+
+
+def test_overruns_are_skipped_counted_and_fault(experiment_file):
+    """A tick that takes 3 periods is an overrun: the missed deadlines are skipped, not
+    bursted; more than max_consecutive_overruns of them in a row is a fault."""
+    exp, result = _run(experiment_file, {
+        "loop": {"realtime": True, "max_consecutive_overruns": 5},
+        "driver": {"fault": "slow", "fault_tick": 100, "slow_ms": 3.0},
+        "experiment": {"duration_s": 0.5},
+    })
+    s = result.summary
+    assert result.exit_code == 3 and s["faults"][0]["code"] == "overruns"
+    assert s["overruns"] == 6
+    ticks = _ticks(result)
+    gaps = np.diff(ticks["k"])
+    assert gaps.max() >= 3                         # skipped, not bursted
+    assert s["skipped_ticks"] == int(np.sum(gaps - 1))
+    assert exp.driver.events[-2:] == ["safe", "close"]
+
+
+def test_saturation_is_counted_not_a_fault(experiment_file):
+    _, result = _run(experiment_file, {"actuator": {"max_volts": 0.05}})
+    s = result.summary
+    assert s["saturated_ticks"] > 0
+    assert not any(f["code"] == "saturation" for f in s["faults"])
+    ticks = _ticks(result)
+    sat = (ticks["flags"] & TickFlag.SATURATED) != 0
+    assert np.all(np.abs(ticks["volts"][sat]) == 0.05)
+    assert s["saturated_ticks"] == int(sat.sum())
+
+
+def test_logged_chain_recomputes(experiment_file):
+    """The law re-derived from the logged signals equals the logged u, tau, volts."""
+    _, result = _run(experiment_file)
+    t = _ticks(result)
+    k1, k2 = 400.0, 40.0   # wn2 = 400, zeta = 1 → k2 = 2·1·20
+    u = 1.0 * (t["ddr"] + k1 * t["e"] + k2 * t["de"])
+    assert np.allclose(t["u"], u, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(t["tau"], t["u"])             # rho_hat = 1, divide
+    assert np.array_equal(t["volts"], np.clip(t["tau"], -10, 10))
+    assert np.allclose(t["e"], t["r"] - t["x_hat"], atol=0.0)
+    assert not math.isnan(result.summary["rms_error_m"])
