@@ -1,0 +1,64 @@
+"""Tracking metrics against closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from daemon.log.record import TickFlag
+from daemon.metrics import tracking_metrics
+
+
+def _grid(duration_s=4.0, rate_hz=1000.0):
+    k = np.arange(int(duration_s * rate_hz))
+    return k / rate_hz, k
+
+
+def test_sine_error_rms_max_and_ise_per_period():
+    """e = A·sin(2πt/P): RMS = A/√2, max = A, ISE per period = (100·A)²·P/2."""
+    t, k = _grid()
+    amp, period = 1e-3, 2.0
+    e = amp * np.sin(2 * np.pi * t / period)
+    m = tracking_metrics(t, k, e, np.zeros_like(k, dtype=np.uint64), period_s=1e-3,
+                         reference_period_s=period, duration_s=4.0)
+    assert m.rms_error_m == pytest.approx(amp / math.sqrt(2), rel=1e-9)
+    assert m.max_abs_error_m == pytest.approx(amp, rel=1e-5)
+    assert m.ise_per_period == pytest.approx([(100 * amp) ** 2 * period / 2] * 2, rel=1e-9)
+    assert m.ise_total == pytest.approx(sum(m.ise_per_period), rel=1e-12)
+
+
+def test_blend_and_stopping_ticks_are_excluded():
+    t, k = _grid()
+    e = np.full(t.size, 2e-3)
+    flags = np.zeros(t.size, dtype=np.uint64)
+    flags[t < 1.0] = TickFlag.BLEND
+    flags[t >= 3.5] = TickFlag.STOPPING
+    e[t < 1.0] = 1.0      # a blend transient the metrics must not see
+    e[t >= 3.5] = -1.0
+    m = tracking_metrics(t, k, e, flags, period_s=1e-3, reference_period_s=2.0, duration_s=4.0)
+    assert m.counted_ticks == 2500
+    assert m.max_abs_error_m == pytest.approx(2e-3)
+    # window 0 holds only its post-blend second, window 1 its first 1.5 s
+    assert m.ise_per_period == pytest.approx([(0.2) ** 2 * 1.0, (0.2) ** 2 * 1.5], rel=1e-9)
+
+
+def test_skipped_ticks_keep_their_time_in_the_integral():
+    t, k = _grid()
+    keep = np.ones(t.size, dtype=bool)
+    keep[1000:1100] = False          # 100 skipped ticks
+    e = np.full(t.size, 1e-3)
+    m_full = tracking_metrics(t, k, e, np.zeros(t.size, np.uint64), period_s=1e-3,
+                              reference_period_s=None, duration_s=4.0)
+    m_gap = tracking_metrics(t[keep], k[keep], e[keep], np.zeros(keep.sum(), np.uint64),
+                             period_s=1e-3, reference_period_s=None, duration_s=4.0)
+    assert m_gap.ise_total == pytest.approx(m_full.ise_total, rel=1e-12)
+    assert m_gap.ise_per_period == []
+
+
+def test_no_counted_tick_gives_nan():
+    t, k = _grid(0.5)
+    m = tracking_metrics(t, k, np.zeros(t.size), np.full(t.size, TickFlag.BLEND, np.uint64),
+                         period_s=1e-3, reference_period_s=2.0, duration_s=0.5)
+    assert math.isnan(m.rms_error_m) and m.counted_ticks == 0
