@@ -31,9 +31,12 @@ class ActuatorConfig:
 
 
 def parse_actuator(sec: Section) -> ActuatorConfig:
+    max_volts = sec.float("max_volts", gt=0.0)
+    if max_volts > DAC_MAX_VOLTS:
+        raise sec.error("max_volts", f"must be <= {DAC_MAX_VOLTS:g} (the DAC's range)", max_volts)
     cfg = ActuatorConfig(
         newton_metres_per_volt=sec.float("newton_metres_per_volt", gt=0.0),
-        max_volts=sec.float("max_volts", gt=0.0, le=DAC_MAX_VOLTS),
+        max_volts=max_volts,
     )
     sec.done()
     return cfg

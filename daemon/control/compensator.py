@@ -33,12 +33,14 @@ COMPENSATOR_TYPES = ("constant", "jacobian", "none")
 
 @dataclass(frozen=True, slots=True)
 class ConstantCompensatorConfig:
+    type: str = field(default="constant", init=False)
     rho_hat_m_per_rad: float
     mapping: str = "divide"
 
 
 @dataclass(frozen=True, slots=True)
 class JacobianCompensatorConfig:
+    type: str = field(default="jacobian", init=False)
     min_abs_rho_m_per_rad: float
     mapping: str = "divide"
     # where it came from, for the build-time refusal (not part of the value)
@@ -48,7 +50,7 @@ class JacobianCompensatorConfig:
 
 @dataclass(frozen=True, slots=True)
 class NoCompensatorConfig:
-    pass
+    type: str = field(default="none", init=False)
 
 
 CompensatorConfig = ConstantCompensatorConfig | JacobianCompensatorConfig | NoCompensatorConfig

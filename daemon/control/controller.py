@@ -19,7 +19,7 @@ Every controller built has ``reset()``, ``update(e_m, de_m_s, ddr_m_s2, dt_s) ->
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from daemon.control.b_error import BErrorConfig, BNoise, parse_b_error
 from daemon.control.laws import PolePlacement, SlidingMode, natural_gains
@@ -30,6 +30,7 @@ from drivers.config_fields import Section
 
 @dataclass(frozen=True, slots=True)
 class PolePlacementConfig:
+    type: str = field(default="pole_placement", init=False)
     k1: float
     k2: float
     b_error: BErrorConfig | None = None
@@ -37,6 +38,7 @@ class PolePlacementConfig:
 
 @dataclass(frozen=True, slots=True)
 class SlidingModeConfig:
+    type: str = field(default="sliding_mode", init=False)
     pole: float
     gain: float
     boundary_layer: float = 0.0
@@ -46,6 +48,7 @@ class SlidingModeConfig:
 
 @dataclass(frozen=True, slots=True)
 class PidConfig:
+    type: str = field(default="pid", init=False)
     kp: float
     ki: float
     kd: float
@@ -67,24 +70,33 @@ def _parse_b_error(sec: Section) -> BErrorConfig | None:
 
 
 def _parse_pole_placement(sec: Section) -> PolePlacementConfig:
-    direct = sec.has("k1") or sec.has("k2")
-    natural = sec.has("wn2") or sec.has("zeta")
+    # read all four (a null counts as absent), then insist on exactly one complete form
+    k1 = sec.float("k1", None, gt=0.0)
+    k2 = sec.float("k2", None, gt=0.0)
+    wn2 = sec.float("wn2", None, gt=0.0)
+    zeta = sec.float("zeta", None, gt=0.0)
+    direct = k1 is not None or k2 is not None
+    natural = wn2 is not None or zeta is not None
     if direct and natural:
-        extra = "wn2" if sec.has("wn2") else "zeta"
+        extra = "wn2" if wn2 is not None else "zeta"
         raise sec.error(
             extra,
             "must not be given with k1/k2: pole_placement takes exactly one gain form, "
             "k1 and k2, or wn2 and zeta",
-            sec.raw[extra],
+            wn2 if wn2 is not None else zeta,
         )
     if not direct and not natural:
         raise sec.error(
             "k1", "is required: pole_placement takes k1 and k2, or wn2 and zeta (neither given)"
         )
     if direct:
-        k1, k2 = sec.float("k1", gt=0.0), sec.float("k2", gt=0.0)
+        missing = "k2" if k2 is None else "k1" if k1 is None else ""
     else:
-        k1, k2 = natural_gains(sec.float("wn2", gt=0.0), sec.float("zeta", gt=0.0))
+        missing = "zeta" if zeta is None else "wn2" if wn2 is None else ""
+    if missing:
+        raise sec.error(missing, "is required (with " + ("k1, k2" if direct else "wn2, zeta") + ")")
+    if not direct:
+        k1, k2 = natural_gains(wn2, zeta)
     return PolePlacementConfig(k1=k1, k2=k2, b_error=_parse_b_error(sec))
 
 

@@ -35,7 +35,7 @@ that ends at this measurement, and ``dt_s > 0`` that interval's length.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from daemon.control.model import SliderModel
 from drivers.config_fields import Section
@@ -43,12 +43,14 @@ from drivers.config_fields import Section
 
 @dataclass(frozen=True, slots=True)
 class ObserverConfig:
+    type: str = field(default="observer", init=False)
     bandwidth_hz: float
     use_model_input: bool = True
 
 
 @dataclass(frozen=True, slots=True)
 class FiniteDifferenceConfig:
+    type: str = field(default="finite_difference", init=False)
     cutoff_hz: float = 0.0
 
 

@@ -51,6 +51,7 @@ _TWO_PI = 2.0 * math.pi
 # -- configs -----------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class SineConfig:
+    type: str = field(default="sine", init=False)
     offset_m: float
     amplitude_m: float
     frequency_hz: float
@@ -59,11 +60,13 @@ class SineConfig:
 
 @dataclass(frozen=True, slots=True)
 class ConstantConfig:
+    type: str = field(default="constant", init=False)
     position_m: float
 
 
 @dataclass(frozen=True, slots=True)
 class MinJerkConfig:
+    type: str = field(default="min_jerk", init=False)
     waypoints_m: tuple[float, ...]
     move_s: float
     dwell_s: float = 0.0
