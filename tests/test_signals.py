@@ -1,0 +1,126 @@
+"""SIGINT / SIGTERM mid-run, to a real subprocess running in real time: a clean stop,
+exit 130 / 143, the safe output written, and a complete log."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from daemon.log.reader import read_log
+from daemon.log.record import TickFlag
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+
+# runs the CLI with the fake driver registered (it lives in tests/)
+LAUNCH = (
+    "import sys; sys.path[:0] = [{repo!r}, {tests!r}];"
+    "from drivers import register_backend;"
+    "register_backend('fake', 'fakes', 'FakeDriver');"
+    "from daemon.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
+def _start(experiment_file, tmp_path: Path, policy: str) -> tuple[subprocess.Popen, Path]:
+    cfg = experiment_file({
+        "experiment": {"duration_s": 30.0},
+        "loop": {"realtime": True},
+        "safety": {"stop_policy": policy, "hold_s": 0.2},
+    })
+    log = tmp_path / "run.mcap"
+    code = LAUNCH.format(repo=str(REPO), tests=str(HERE))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "run", str(cfg), "--json", "--log", str(log),
+         "--no-status"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    return proc, log
+
+
+def _wait_running(proc: subprocess.Popen, log: Path, timeout_s: float = 20.0) -> None:
+    """Until the run has armed (its log exists) and run a little."""
+    deadline = time.monotonic() + timeout_s
+    while not log.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run never started"
+        time.sleep(0.05)
+    time.sleep(0.7)
+
+
+@pytest.mark.parametrize("sig, code, policy", [
+    (signal.SIGTERM, 143, "zero"),
+    (signal.SIGINT, 130, "zero"),
+    (signal.SIGTERM, 143, "hold"),
+])
+def test_signal_stops_cleanly(experiment_file, tmp_path, sig, code, policy):
+    proc, log = _start(experiment_file, tmp_path, policy)
+    _wait_running(proc, log)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == code, err
+    summary = json.loads(out)
+    assert summary["exit_reason"] == f"signal: {signal.Signals(sig).name}"
+    assert summary["exit_code"] == code
+
+    contents = read_log(log)
+    assert contents.complete
+    ticks = contents.ticks
+    assert ticks.size == summary["ticks"]
+    assert np.array_equal(ticks["k"], np.arange(ticks.size)) or summary["skipped_ticks"] > 0
+    # the last tick written is the safe output
+    assert ticks["flags"][-1] & TickFlag.SAFE_OUTPUT and ticks["volts"][-1] == 0.0
+    if policy == "hold":
+        assert np.any(ticks["flags"] & TickFlag.STOPPING)
+    assert any(ev["code"] == "signal" for ev in contents.events)
+
+
+def test_sd_notify_from_a_real_run(experiment_file, tmp_path):
+    """READY once armed, WATCHDOG from the loop at least twice per WATCHDOG_USEC, STATUS
+    lines, STOPPING at the end — on a datagram socket this test owns."""
+    import socket
+
+    sock_path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(sock_path))
+    sock.settimeout(0.05)
+    cfg = experiment_file({"experiment": {"duration_s": 2.0}, "loop": {"realtime": True}})
+    code = LAUNCH.format(repo=str(REPO), tests=str(HERE))
+    watchdog_usec = 200_000
+    env = {**os.environ, "NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": str(watchdog_usec)}
+    env.pop("WATCHDOG_PID", None)
+    proc = subprocess.Popen([sys.executable, "-c", code, "run", str(cfg), "--json",
+                             "--no-status"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    messages: list[tuple[float, str]] = []
+    while proc.poll() is None:
+        try:
+            data = sock.recv(4096)
+        except TimeoutError:
+            continue
+        messages.append((time.monotonic(), data.decode()))
+    proc.communicate()
+    try:
+        while True:
+            messages.append((time.monotonic(), sock.recv(4096).decode()))
+    except (TimeoutError, BlockingIOError):
+        pass
+    sock.close()
+    assert proc.returncode == 0
+    texts = [m for _, m in messages]
+    assert "READY=1" in texts and texts.index("READY=1") < texts.index("WATCHDOG=1")
+    assert texts[-1] == "STOPPING=1"
+    assert any(m.startswith("STATUS=") for m in texts)
+    pings = [t for t, m in messages if m == "WATCHDOG=1"]
+    # a 2 s run with a 0.2 s watchdog: at least twice per interval, so ≥ 20 pings, and
+    # no gap between pings as long as half the interval (bar scheduling noise: 0.75)
+    assert len(pings) >= 20
+    assert max(np.diff(pings)) < 0.75 * watchdog_usec * 1e-6
