@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
-from daemon.log.reader import read_log
 
 from daemon.config import load_experiment
+from daemon.log.reader import read_log
 from daemon.log.record import TickFlag
 from daemon.loop.runner import run_experiment
 
