@@ -1,0 +1,288 @@
+"""The loop's handle on its run log: rings in shared memory and a logger process.
+
+    log = RunLog.start(path, metadata=..., yaml_text=..., yaml_name=..., start_wall_ns=...,
+                       period_ns=1_000_000)       # before the loop goes real-time
+    ...
+    log.push_tick(values)        # every tick: a pack and an index store, never blocks
+    if not log.logger_ok(): ...  # cheap; the loop applies log.on_failure
+    stats = log.close()          # the logger drains, finishes the file, exits
+
+Process model (DESIGN.md §6): the logger is a child process started with
+``subprocess`` (``python -m daemon.log.logger``), never a thread, so the loop's
+process keeps a single Python thread. It inherits the ring's memfd and gets its spec on
+stdin. Start it before setting SCHED_FIFO and CPU affinity: it inherits affinity
+(it drops a real-time policy itself). Under systemd, give the unit ``KillMode=mixed``
+or a ``TimeoutStopSec`` long enough for the logger to finish after the loop exits.
+
+Liveness: :meth:`RunLog.logger_ok` reads the logger's state word in shared memory
+every call, and at most every ~100 ms worth of pushes (counted, not timed) asks the
+kernel whether the process still exists (``waitpid(WNOHANG)``: one syscall per
+~100 ms, none per tick).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Self
+
+from daemon.log.logger import LoggerSpec
+from daemon.log.ring import (
+    ORDERING_IS_SAFE,
+    TICKS_FLUSHED,
+    TICKS_WRITTEN,
+    LoggerState,
+    RingWriter,
+    SharedRing,
+)
+from drivers.errors import SliderctlError
+
+LIVENESS_CHECK_S = 0.1
+STARTUP_TIMEOUT_S = 30.0   # a cold interpreter importing numpy/mcap on a loaded machine
+_BLOCK_SLEEP_S = 0.0002    # block_when_full: wait between retries
+_ROOT = str(Path(__file__).resolve().parents[2])  # so the child imports this daemon
+
+
+class LogError(SliderctlError):
+    """The run log could not be started (bad path, logger failed to open the file)."""
+
+
+@dataclass(frozen=True)
+class LogStats:
+    """What happened to the run's records; ``close()`` returns it."""
+
+    path: str
+    ticks_pushed: int
+    ticks_dropped: int          # ring full → the summary's dropped_log_records
+    events_pushed: int
+    events_dropped: int
+    ticks_written: int          # confirmed by the logger: at finish, or its last flush
+    logger_failed: bool
+    failure: str                # "" or why, e.g. "logger process died (exit -9)"
+
+    @property
+    def ticks_lost(self) -> int:
+        """Ticks the loop produced that are not confirmed in the file."""
+        return self.ticks_dropped + max(0, self.ticks_pushed - self.ticks_written)
+
+
+class RunLog:
+    """One run's log. Build with :meth:`start`; ``close()`` is idempotent."""
+
+    def __init__(self, ring: SharedRing, proc: subprocess.Popen[bytes], path: Path,
+                 period_ns: int, block_when_full: bool) -> None:
+        self._ring = ring
+        self._writer = RingWriter(ring)
+        self._proc = proc
+        self.path = path
+        self._block_when_full = block_when_full
+        self._check_every = max(1, round(LIVENESS_CHECK_S * 1e9 / period_ns))
+        self._until_check = self._check_every
+        self._failure = ""
+        self._stats: LogStats | None = None
+        #: False on CPUs without store ordering (see daemon.log.ring); say so at start
+        self.ordering_is_safe = ORDERING_IS_SAFE
+
+    @classmethod
+    def start(
+        cls,
+        path: Path,
+        *,
+        metadata: dict[str, str],
+        yaml_text: str,
+        yaml_name: str,
+        start_wall_ns: int,
+        period_ns: int,
+        ring_ticks: int = 65536,
+        ring_events: int = 1024,
+        flush_s: float = 1.0,
+        block_when_full: bool = False,
+    ) -> RunLog:
+        """Create the rings, spawn the logger, and wait until it has the file open.
+
+        Raises :class:`LogError` when the file cannot be created (missing or
+        unwritable directory, file exists) or the logger does not come up, so that
+        nothing is armed with a log that is not being written.
+        """
+        path = Path(path)
+        _check_arguments(metadata, period_ns, flush_s, ring_ticks, ring_events)
+        _check_path(path)
+        ring = SharedRing.create(ring_ticks, ring_events)
+        spec = LoggerSpec(
+            ring_fd=ring.fd, path=str(path), metadata=dict(metadata), yaml_text=yaml_text,
+            yaml_name=yaml_name, start_wall_ns=start_wall_ns, period_ns=period_ns,
+            flush_s=flush_s, parent_pid=os.getpid(),
+        )
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (_ROOT, env.get("PYTHONPATH")) if p)
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "daemon.log.logger"],
+                stdin=subprocess.PIPE, pass_fds=(ring.fd,), env=env,
+            )
+        except OSError as exc:
+            ring.close()
+            raise LogError(f"log {path}: cannot start the logger process: {exc}") from exc
+        try:
+            assert proc.stdin is not None
+            proc.stdin.write(spec.to_json())
+            proc.stdin.close()
+        except OSError:
+            pass  # the child died before reading; _wait_running says why
+        try:
+            _wait_running(ring, proc, path)
+        except LogError:
+            ring.close()
+            raise
+        return cls(ring, proc, path, period_ns, block_when_full)
+
+    # -- hot path ------------------------------------------------------------------
+    def push_tick(self, values: tuple) -> bool:
+        """One tick record, values in TICK_FIELDS order. Never blocks (unless built with
+        ``block_when_full``); a full ring drops the record and counts it."""
+        self._until_check -= 1
+        if self._writer.push_tick(values):
+            return True
+        if self._block_when_full and self._wait_for_space():
+            if self._writer.push_tick(values):
+                return True
+        self._writer.count_tick_drop()
+        return False
+
+    def push_event(self, t_ns: int, k: int, level: int, code: str, text: str) -> bool:
+        """One event (t_ns since the run's t0); a full event ring drops and counts it."""
+        return self._writer.push_event(t_ns, k, level, code, text)
+
+    def logger_ok(self) -> bool:
+        """False once the logger reported a failure or its process is gone."""
+        if self._failure:
+            return False
+        state = self._ring.state()
+        if state != LoggerState.RUNNING:
+            self._note_state(state)
+            return False
+        if self._until_check <= 0:
+            self._until_check = self._check_every
+            status = self._proc.poll()
+            if status is not None:
+                self._note_state(self._ring.state(), status)
+                return False
+        return True
+
+    def logger_progress(self) -> tuple[int, int]:
+        """(ticks handed to the writer, ticks durable on disk) as the logger reports."""
+        return self._ring.word(TICKS_WRITTEN), self._ring.word(TICKS_FLUSHED)
+
+    @property
+    def logger_pid(self) -> int:
+        return self._proc.pid
+
+    # -- end -----------------------------------------------------------------------
+    def close(self, timeout_s: float = 10.0) -> LogStats:
+        """Ask the logger to drain and finish, wait for it, and say what was kept."""
+        if self._stats is not None:
+            return self._stats
+        self._writer.request_stop()
+        try:
+            status = self._proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            status = self._proc.wait()
+            if not self._failure:
+                self._failure = f"logger did not finish within {timeout_s:g} s (killed)"
+        state = self._ring.state()
+        if state != LoggerState.FINISHED:
+            self._note_state(state, status)
+        w = self._writer
+        self._stats = LogStats(
+            path=str(self.path),
+            ticks_pushed=w.ticks_pushed,
+            ticks_dropped=w.ticks_dropped,
+            events_pushed=w.events_pushed,
+            events_dropped=w.events_dropped,
+            ticks_written=self._ring.word(TICKS_FLUSHED),
+            logger_failed=bool(self._failure),
+            failure=self._failure,
+        )
+        self._ring.close()
+        return self._stats
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- helpers -------------------------------------------------------------------
+    def _note_state(self, state: int, status: int | None = None) -> None:
+        if self._failure:
+            return
+        if state == LoggerState.FAILED:
+            self._failure = self._ring.failure_reason() or "logger failed"
+        elif state == LoggerState.FINISHED:
+            self._failure = "logger finished before the run ended"
+        elif status is not None:
+            self._failure = f"logger process died (exit {status})"
+        else:
+            self._failure = f"logger in unexpected state {state}"
+
+    def _wait_for_space(self) -> bool:
+        """block_when_full: wait for a free slot; False if the logger is gone."""
+        tries = 0
+        while self._writer.tick_space() <= 0:
+            time.sleep(_BLOCK_SLEEP_S)
+            tries += 1
+            if tries % 500 == 0:  # ~every 100 ms of waiting
+                self._until_check = 0
+                if not self.logger_ok():
+                    return False
+        return True
+
+
+def _check_arguments(metadata: dict[str, str], period_ns: int, flush_s: float,
+                     ring_ticks: int, ring_events: int) -> None:
+    bad = [key for key, value in metadata.items()
+           if not isinstance(key, str) or not isinstance(value, str)]
+    if bad:
+        raise TypeError(f"log metadata must map str to str; offending keys: {bad}")
+    if period_ns <= 0:
+        raise ValueError(f"period_ns must be > 0, got {period_ns}")
+    if not flush_s > 0:
+        raise ValueError(f"flush_s must be > 0, got {flush_s}")
+    if ring_ticks < 2 or ring_events < 2:
+        raise ValueError(f"ring sizes must be >= 2, got {ring_ticks}, {ring_events}")
+
+
+def _check_path(path: Path) -> None:
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise LogError(f"log {path}: directory {directory} does not exist")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise LogError(f"log {path}: directory {directory} is not writable")
+    if path.exists():
+        raise LogError(f"log {path}: file exists (a log is never overwritten)")
+
+
+def _wait_running(ring: SharedRing, proc: subprocess.Popen[bytes], path: Path) -> None:
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while True:
+        state = ring.state()
+        if state == LoggerState.RUNNING:
+            return
+        if state == LoggerState.FAILED:
+            proc.wait()
+            raise LogError(f"log {path}: {ring.failure_reason()}")
+        status = proc.poll()
+        if status is not None:
+            raise LogError(f"log {path}: logger process exited (status {status}) "
+                           "before opening the file")
+        if time.monotonic() > deadline:
+            proc.kill()
+            proc.wait()
+            raise LogError(f"log {path}: logger did not open the file within "
+                           f"{STARTUP_TIMEOUT_S:g} s")
+        time.sleep(0.005)
