@@ -1,0 +1,102 @@
+"""Timing statistics against brute-force counting and sorting."""
+
+from __future__ import annotations
+
+import json
+import math
+from itertools import pairwise
+
+import numpy as np
+import pytest
+
+from daemon.loop.timing_stats import (
+    DEFAULT_EDGES_US,
+    StreamingTiming,
+    histogram,
+    percentiles_us,
+)
+
+
+def _nearest_rank_us(values_ns: np.ndarray, per_mille: int) -> float:
+    """Textbook nearest rank: the ceil(q·n)-th smallest value (q·n in exact fractions)."""
+    from fractions import Fraction
+
+    ordered = sorted(int(v) for v in values_ns)
+    rank = math.ceil(Fraction(per_mille, 1000) * len(ordered))
+    return ordered[max(1, rank) - 1] / 1e3
+
+
+def _latencies(n: int = 50_000, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    # a body around 10 µs and a long tail to tens of ms, like a stock kernel
+    body = rng.lognormal(np.log(10_000), 0.5, n)
+    tail = rng.pareto(1.5, n // 50) * 100_000
+    return np.concatenate([body, tail]).astype(np.int64)
+
+
+def test_percentiles_are_nearest_rank_in_microseconds() -> None:
+    v = _latencies()
+    p = percentiles_us(v)
+    assert p["p50"] == _nearest_rank_us(v, 500)
+    assert p["p99"] == _nearest_rank_us(v, 990)
+    assert p["p999"] == _nearest_rank_us(v, 999)
+    assert p["max"] == v.max() / 1e3
+
+
+def test_percentiles_of_a_known_set() -> None:
+    v = np.arange(1, 1001) * 1000  # 1 … 1000 µs
+    assert percentiles_us(v) == {"p50": 500.0, "p99": 990.0, "p999": 999.0, "max": 1000.0}
+
+
+def test_empty_input_is_nan_not_a_measurement() -> None:
+    p = percentiles_us(np.empty(0, np.int64))
+    assert set(p) == {"p50", "p99", "p999", "max"}
+    assert all(math.isnan(x) for x in p.values())
+
+
+def test_histogram_counts_match_brute_force() -> None:
+    v = np.concatenate([_latencies(), [-5, 0, 99, 100, 10**12]])
+    h = histogram(v)
+    edges_ns = [round(e * 1e3) for e in h["edges_us"]]
+    expected = [sum(1 for x in v if lo <= x < hi) for lo, hi in pairwise(edges_ns)]
+    assert h["counts"] == expected
+    assert h["below"] == 1 and h["above"] == 1
+    assert h["n"] == v.size == sum(h["counts"]) + h["below"] + h["above"]
+    json.dumps(h)  # JSON-able as is
+
+
+def test_default_edges_are_log_spaced_125() -> None:
+    e = DEFAULT_EDGES_US
+    assert e[:7] == (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
+    ratios = {round(b / a, 6) for a, b in pairwise(e[1:])}
+    assert ratios == {2.0, 2.5}
+
+
+def test_bad_edges_are_rejected() -> None:
+    with pytest.raises(ValueError, match="increasing"):
+        histogram(np.array([1, 2]), edges_us=[0.0, 5.0, 5.0])
+
+
+def test_streaming_matches_the_exact_statistics_within_one_bin() -> None:
+    v = _latencies()
+    s = StreamingTiming()
+    for x in v.tolist():
+        s.record(x)
+    exact, approx = percentiles_us(v), s.percentiles_us()
+    assert approx["max"] == exact["max"]
+    for key in ("p50", "p99", "p999"):
+        width_us = 0.01 if exact[key] < 100 else 1.0 if exact[key] < 10_000 else 100.0
+        assert exact[key] <= approx[key] <= exact[key] + width_us
+    assert s.histogram() == histogram(v)  # 1–2–5 edges fall on bin edges: exact
+    assert s.n == v.size and s.sum_ns == int(v.sum())
+
+
+def test_streaming_handles_negative_and_huge_values_and_empty() -> None:
+    s = StreamingTiming()
+    assert all(math.isnan(x) for x in s.percentiles_us().values())
+    for x in (-7, 5, 2_000_000_000):
+        s.record(x)
+    assert s.negative == 1
+    assert s.max_ns == 2_000_000_000
+    h = s.histogram()
+    assert h["counts"][0] == 2 and h["above"] == 1  # the negative one counts as 0
