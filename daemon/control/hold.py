@@ -45,7 +45,7 @@ def _peak_accel(a0: float, v0: float, duration_s: float) -> float:
 
 
 def _ramp_duration(a0: float, v0: float, max_decel_m_s2: float, min_duration_s: float) -> float:
-    limit = max(max_decel_m_s2, abs(a0)) * (1.0 + 1e-9)
+    limit = max(max_decel_m_s2, abs(a0))
     if _peak_accel(a0, v0, min_duration_s) <= limit:
         return min_duration_s
     lo, hi = min_duration_s, min_duration_s
@@ -98,9 +98,9 @@ class HoldRamp:
         return t_s >= self.t_end_s
 
     def sample(self, t_s: float) -> tuple[float, float, float]:
-        t = t_s - self.t0_s
-        if t >= self.duration_s:
+        if t_s >= self.t_end_s:
             return self.target_m, 0.0, 0.0
+        t = t_s - self.t0_s
         if t <= 0.0:
             return self._r0, self._v0, self._a0
         a0, c3, c4 = self._a0, self._c3, self._c4

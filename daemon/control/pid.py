@@ -21,11 +21,13 @@ derivative acts on the error itself, as eq. 32 does; the estimator's ``ė`` is n
 On the first tick after ``reset()`` the previous error is taken equal to the current one
 (no derivative kick).
 
-Output limit and anti-windup: ``|u| ≤ output_limit``, with *conditional integration*
-(the clamping of MATLAB's PID block): the integrator does not take the step that would
-push an output already beyond the limit further out; it still integrates back. The
+Output limit and anti-windup: ``|u| ≤ output_limit``, with *clamping* (conditional
+integration, as in MATLAB's PID block): an integrator step that would push the output
+past the limit is cut to the part that brings it to the limit (none if P + D alone are
+already beyond it), so the integrator never winds up while saturated and leaves the
+limit as soon as the error reverses; steps back towards the range are always taken. The
 P, I and D terms of the last tick are ``p_term``, ``i_term``, ``d_term``; ``saturated``
-says whether the limit clipped ``u``.
+says whether ``u`` is at the limit.
 """
 
 from __future__ import annotations
@@ -69,19 +71,22 @@ class Pid:
         p = self.kp * e_m
         d = (self.d_term + self._kd_n * (e_m - self._e_prev)) / (1.0 + self.filter_n_rad_s * dt_s)
         self._e_prev = e_m
-        i = self.i_term + self.ki * dt_s * e_m
-        u = p + i + d
+        i_old = self.i_term
+        i = i_old + self.ki * dt_s * e_m
         limit = self.output_limit
-        if (u > limit and e_m > 0.0) or (u < -limit and e_m < 0.0):
-            i = self.i_term  # would wind further into the limit: hold the integrator
-            u = p + i + d
+        # clamping: integrate only up to where the output meets the limit, never past it
+        if i > i_old and p + i + d > limit:
+            i = max(i_old, limit - p - d)
+        elif i < i_old and p + i + d < -limit:
+            i = min(i_old, -limit - p - d)
+        u = p + i + d
         self.p_term = p
         self.i_term = i
         self.d_term = d
         self.saturated = True
-        if u > limit:
+        if u >= limit:  # at the limit counts: clamping parks u exactly there
             u = limit
-        elif u < -limit:
+        elif u <= -limit:
             u = -limit
         else:
             self.saturated = False
