@@ -26,7 +26,7 @@ def _nearest_rank_us(values_ns: np.ndarray, per_mille: int) -> float:
     return ordered[max(1, rank) - 1] / 1e3
 
 
-def _latencies(n: int = 50_000, seed: int = 3) -> np.ndarray:
+def _latencies(n: int = 50_001, seed: int = 3) -> np.ndarray:
     rng = np.random.default_rng(seed)
     # a body around 10 µs and a long tail to tens of ms, like a stock kernel
     body = rng.lognormal(np.log(10_000), 0.5, n)
@@ -46,6 +46,8 @@ def test_percentiles_are_nearest_rank_in_microseconds() -> None:
 def test_percentiles_of_a_known_set() -> None:
     v = np.arange(1, 1001) * 1000  # 1 … 1000 µs
     assert percentiles_us(v) == {"p50": 500.0, "p99": 990.0, "p999": 999.0, "max": 1000.0}
+    v = np.arange(1, 1002) * 1000  # 1001 values: q·n is fractional, the rank rounds up
+    assert percentiles_us(v) == {"p50": 501.0, "p99": 991.0, "p999": 1000.0, "max": 1001.0}
 
 
 def test_empty_input_is_nan_not_a_measurement() -> None:
