@@ -1,0 +1,40 @@
+"""The replay summary: the same dict ``sliderctl run`` prints, rebuilt from a log.
+
+Everything derivable from the tick columns (metrics, saturations, overruns, skipped
+ticks, timing percentiles) is recomputed by :func:`daemon.summary.summarize` — the very
+function the loop calls on its in-memory columns, fed the same columns from the log — and
+the rest comes from the run's stored :class:`~daemon.summary.RunFacts`
+(:meth:`ReplayLog.facts`). So on the same run, ``replay --json`` and ``run --json`` agree
+key by key to the last digit, ``log_path`` aside (it is the replayed path).
+
+Replay adds keys of its own (never present in ``run``'s output):
+
+- ``log_complete`` (bool), ``log_note`` (str): False / what was read, for a truncated log;
+- ``timing_histograms``: wake latency and compute time on 1–2–5 µs bins.
+"""
+
+from __future__ import annotations
+
+from daemon.replay.source import ReplayLog
+from daemon.summary import format_summary, summarize, timing_histograms
+
+
+def replay_summary(log: ReplayLog) -> dict:
+    """Summary dict of a log (run's keys first, then replay's own)."""
+    t = log.ticks
+    summary = summarize(
+        t["t"], t["k"], t["e"], t["flags"], t["wake_latency_ns"], t["compute_ns"],
+        log.facts(),
+    )
+    summary["log_complete"] = log.complete
+    summary["log_note"] = log.note
+    summary["timing_histograms"] = timing_histograms(t["wake_latency_ns"], t["compute_ns"])
+    return summary
+
+
+def format_replay_summary(summary: dict) -> str:
+    """``format_summary`` (run's text) plus replay's note on an incomplete log."""
+    text = format_summary(summary)
+    if not summary.get("log_complete", True):
+        text += f"\nlog          INCOMPLETE: {summary.get('log_note', '')}"
+    return text

@@ -1,0 +1,154 @@
+"""Run a control chain open loop on a log's measurements (``--verify``, ``--controller``).
+
+The loop (daemon/loop/runner.py) does, on every tick, with ``steps = k − k_prev`` (1, or
+more after skipped ticks; 1 on the first tick)::
+
+    chain.reset(x)                          # first tick only: its own measurement
+    volts = chain.step(x, q, r, dr, ddr, steps * period_s)
+    ... safety; SAFE_OUTPUT → the driver's safe output is written instead ...
+    chain.applied(volts_written, q)
+
+:func:`rerun_chain` repeats exactly that sequence on the logged ``x, q, r, ṙ, r̈, k``.
+The reference is taken from the log (the start-up blend and a hold ramp depend on the
+run), and the plant is *not* re-simulated: the measurements are what they were.
+
+What the chain is told was applied (``written``):
+
+- ``"logged"`` — the logged volts (what the driver really got): ``--verify``, where the
+  chain must retrace the run exactly;
+- ``"own"`` — the chain's own volts, or the safe output on the ticks the run wrote it
+  (flag SAFE_OUTPUT): ``--controller``, "what would this config have commanded".
+
+The Python loop runs a few µs per tick (the chain's own cost); outputs are gathered in
+lists and turned into arrays at the end.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import yaml
+
+from daemon.chain import ControlChain
+from daemon.log.record import TickFlag
+from daemon.replay import EXIT_USAGE
+from daemon.replay.source import ReplayError, ReplayLog
+
+#: chain outputs, in the order RerunResult holds them (tick field names)
+OUTPUT_FIELDS = ("x_hat", "dx_hat", "e", "de", "u", "s", "tau", "volts")
+
+
+@dataclass
+class RerunResult:
+    """The chain's outputs on every tick (``volts`` = what the chain computed, before any
+    safe output replaced it), and its saturation / compensator-floor bits."""
+
+    x_hat: np.ndarray
+    dx_hat: np.ndarray
+    e: np.ndarray
+    de: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    tau: np.ndarray
+    volts: np.ndarray
+    saturated: np.ndarray   # bool
+    floored: np.ndarray     # bool
+
+    def written_volts(self, flags: np.ndarray, safe_volts: float) -> np.ndarray:
+        """What the chain's run would have written: its volts, or the safe output on
+        the ticks flagged SAFE_OUTPUT."""
+        safe = (np.asarray(flags, dtype=np.uint64) & np.uint64(TickFlag.SAFE_OUTPUT)) != 0
+        return np.where(safe, safe_volts, self.volts)
+
+
+def build_chain(exp) -> ControlChain:
+    """The chain the loop builds for ``exp`` (a :class:`daemon.config.Experiment`)."""
+    return ControlChain.from_configs(
+        slider=exp.slider,
+        estimator_cfg=exp.estimator,
+        controller_cfg=exp.controller,
+        compensator_cfg=exp.compensator,
+        actuator_cfg=exp.actuator,
+        rho_x=exp.driver.rho_x(),
+    )
+
+
+def rerun_chain(
+    chain: ControlChain,
+    ticks: np.ndarray,
+    period_s: float,
+    *,
+    written: Literal["logged", "own"],
+    safe_volts: float = 0.0,
+) -> RerunResult:
+    """Step ``chain`` over ``ticks`` as the loop did (module doc)."""
+    n = int(ticks.size)
+    outs: list[list[float]] = [[] for _ in OUTPUT_FIELDS]
+    sat: list[bool] = []
+    flo: list[bool] = []
+    if n:
+        x_col = ticks["x"].tolist()
+        q_col = ticks["q"].tolist()
+        r_col = ticks["r"].tolist()
+        dr_col = ticks["dr"].tolist()
+        ddr_col = ticks["ddr"].tolist()
+        k_col = ticks["k"].tolist()
+        logged_volts = ticks["volts"].tolist()
+        safe_mask = (ticks["flags"] & np.uint64(TickFlag.SAFE_OUTPUT)).astype(bool).tolist()
+        own = written == "own"
+        a_xh, a_dxh, a_e, a_de, a_u, a_s, a_tau, a_v = (o.append for o in outs)
+        a_sat, a_flo = sat.append, flo.append
+        step, applied = chain.step, chain.applied
+        chain.reset(x_col[0])
+        k_prev = -1
+        for i in range(n):
+            k = k_col[i]
+            steps = k - k_prev if k_prev >= 0 else 1
+            k_prev = k
+            q = q_col[i]
+            volts = step(x_col[i], q, r_col[i], dr_col[i], ddr_col[i], steps * period_s)
+            a_xh(chain.x_hat)
+            a_dxh(chain.dx_hat)
+            a_e(chain.e)
+            a_de(chain.de)
+            a_u(chain.u)
+            a_s(chain.s)
+            a_tau(chain.tau)
+            a_v(volts)
+            a_sat(chain.saturated)
+            a_flo(chain.floored)
+            if own:
+                applied(safe_volts if safe_mask[i] else volts, q)
+            else:
+                applied(logged_volts[i], q)
+    arrays = [np.array(o, dtype=np.float64) for o in outs]
+    return RerunResult(*arrays, saturated=np.array(sat, dtype=bool),
+                       floored=np.array(flo, dtype=bool))
+
+
+def logged_experiment(log: ReplayLog):
+    """The experiment the log was recorded with, parsed from its stored YAML by
+    :func:`daemon.config.parse_experiment` (the duration as resolved, so a ``--duration``
+    override is kept).
+
+    The log directory named in the YAML is a path on the machine that ran it; if it does
+    not exist here it is replaced by the temp directory (logging is not replayed, and
+    the chain does not depend on it)."""
+    from daemon.config import parse_experiment
+
+    if not log.yaml_text:
+        raise ReplayError(f"{log.path}: the log has no experiment metadata (lost with "
+                          "the file's start?): there is no config to re-run", EXIT_USAGE)
+    text = log.yaml_text
+    raw = log.raw_config()
+    log_sec = raw.get("log")
+    if isinstance(log_sec, dict) and not Path(str(log_sec.get("dir", ""))).expanduser().is_dir():
+        log_sec["dir"] = tempfile.gettempdir()
+        text = yaml.safe_dump(raw, sort_keys=False)  # floats dump as repr: exact
+    duration_s = log.duration_s() if log.resolved else None
+    return parse_experiment(text, source=f"{log.path.name} (logged config)",
+                            duration_s=duration_s)

@@ -1,0 +1,239 @@
+"""Open a run log for replay: read it, classify bad input, recover the run's facts.
+
+:func:`open_log` wraps :func:`daemon.log.reader.read_log` and adds what every replay
+command needs on top of the raw contents:
+
+- the loop period (``period_ns`` from the ``sliderctl.experiment`` metadata; inferred
+  from the tick times when the metadata was lost),
+- the experiment YAML text, its resolved config (JSON), and
+- the run's facts: the ``sliderctl.summary`` record the loop writes at the end of a run
+  (``summary``, ``facts``, ``timing_histograms``, each a JSON string). A truncated log has
+  no such record; its facts are then rebuilt from the experiment metadata with
+  ``exit_reason = "unknown (log truncated)"`` and ``exit_code = None`` (unknown).
+
+Bad input becomes a :class:`ReplayError` carrying the replay exit code (module
+:mod:`daemon.replay` lists them): not MCAP → 5, newer format → 6, no ``/sliderctl/tick``
+→ 7, anything else unreadable (no such file, a directory, permissions) → 2.
+A truncated file is not an error: ``complete`` is False and ``note`` says what was read.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from daemon.log.record import TICK_DTYPE
+from daemon.replay import (
+    EXIT_NEWER_FORMAT,
+    EXIT_NO_TICK_TOPIC,
+    EXIT_NOT_MCAP,
+    EXIT_USAGE,
+)
+from daemon.summary import RunFacts
+from drivers.errors import SliderctlError
+
+#: name of the metadata record the loop writes when a run ends
+SUMMARY_METADATA_NAME = "sliderctl.summary"
+
+#: exit_reason of a log that lost its end (no summary record)
+TRUNCATED_EXIT_REASON = "unknown (log truncated)"
+NO_SUMMARY_EXIT_REASON = "unknown (no summary record in the log)"
+
+#: LogReadError.reason → replay exit code. A tick schema other than this build's is an
+#: incompatible format (6); damaged records (bad_chunk, bad_tick_record, bad_metadata,
+#: unsupported_compression, anything unforeseen) make the file unreadable as MCAP (5).
+_EXIT_BY_REASON = {
+    "not_mcap": EXIT_NOT_MCAP,
+    "newer_format": EXIT_NEWER_FORMAT,
+    "schema_mismatch": EXIT_NEWER_FORMAT,
+    "no_tick_topic": EXIT_NO_TICK_TOPIC,
+}
+
+
+class ReplayError(SliderctlError):
+    """A log (or an argument) replay cannot use; ``exit_code`` is the replay exit code."""
+
+    def __init__(self, message: str, exit_code: int = EXIT_USAGE) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+@dataclass
+class ReplayLog:
+    """A run log, read whole, with the run's facts recovered."""
+
+    path: Path
+    ticks: np.ndarray                   # TICK_DTYPE, in order
+    events: list[dict]
+    metadata: dict[str, str]            # sliderctl.experiment ({} if lost)
+    complete: bool
+    note: str
+    period_ns: int
+    yaml_text: str                      # "" if the metadata was lost
+    resolved: dict[str, Any]            # resolved config ({} if lost)
+    stored_summary: dict[str, Any] | None = None
+    stored_facts: dict[str, Any] | None = None
+    timing_histograms: dict[str, Any] | None = None
+    attachments: dict[str, bytes] = field(default_factory=dict)
+
+    @property
+    def period_s(self) -> float:
+        # the loop's own expression (runner: period_ns * 1e-9), so dt matches bit for bit
+        return self.period_ns * 1e-9
+
+    @property
+    def n_ticks(self) -> int:
+        return int(self.ticks.size)
+
+    def facts(self) -> RunFacts:
+        """The run's facts, with ``log_path`` = the replayed path."""
+        if self.stored_facts is not None:
+            facts = RunFacts(**self.stored_facts)
+            facts.log_path = str(self.path)
+            return facts
+        return RunFacts(
+            experiment=self.experiment_name(),
+            controller=self.controller_type(),
+            exit_reason=NO_SUMMARY_EXIT_REASON if self.complete else TRUNCATED_EXIT_REASON,
+            exit_code=None,  # type: ignore[arg-type]  # unknown: JSON null
+            log_path=str(self.path),
+            period_s=self.period_s,
+            reference_period_s=self.reference_period_s(),
+            duration_s=self.duration_s(),
+            state="unknown",
+        )
+
+    # -- what the metadata says ------------------------------------------------------
+    def experiment_name(self) -> str:
+        return self.metadata.get("experiment") or self.path.stem
+
+    def raw_config(self) -> dict[str, Any]:
+        """The experiment YAML as loaded (``{}`` when lost or unreadable)."""
+        if not self.yaml_text:
+            return {}
+        try:
+            raw = yaml.safe_load(self.yaml_text)
+        except yaml.YAMLError:
+            return {}
+        return raw if isinstance(raw, dict) else {}
+
+    def controller_type(self) -> str:
+        ctrl = self.raw_config().get("controller")
+        if isinstance(ctrl, dict) and isinstance(ctrl.get("type"), str):
+            return ctrl["type"]
+        return "unknown"
+
+    def duration_s(self) -> float:
+        """Planned tracking duration: resolved config (it holds a ``--duration``
+        override), else the logged span."""
+        exp = self.resolved.get("experiment")
+        if isinstance(exp, dict) and isinstance(exp.get("duration_s"), (int, float)):
+            return float(exp["duration_s"])
+        if self.n_ticks:
+            return (int(self.ticks["k"][-1]) + 1) * self.period_s
+        return 0.0
+
+    def reference_period_s(self) -> float | None:
+        """The trajectory shape's period (what the loop reports), from the YAML."""
+        raw = self.raw_config().get("trajectory")
+        if not isinstance(raw, dict):
+            return None
+        from daemon.control.trajectory import build_shape, parse_trajectory
+        from drivers.config_fields import Section
+
+        try:
+            cfg = parse_trajectory(Section(raw, "experiment.yaml (in the log)", "trajectory"))
+        except SliderctlError:
+            return None
+        return build_shape(cfg.shape).period_s
+
+    def max_volts(self) -> float | None:
+        act = self.resolved.get("actuator")
+        if isinstance(act, dict) and isinstance(act.get("max_volts"), (int, float)):
+            return float(act["max_volts"])
+        act = self.raw_config().get("actuator")
+        if isinstance(act, dict) and isinstance(act.get("max_volts"), (int, float)):
+            return float(act["max_volts"])
+        return None
+
+
+def open_log(path: str | Path) -> ReplayLog:
+    """Read a log whole. Raises :class:`ReplayError` (with its exit code) on bad input."""
+    from daemon.log.reader import LogReadError, read_log
+
+    path = Path(path)
+    if not path.exists():
+        raise ReplayError(f"{path}: no such file")
+    if path.is_dir():
+        raise ReplayError(f"{path}: is a directory, expected an MCAP log file")
+    try:
+        contents = read_log(path)
+    except LogReadError as exc:
+        reason = getattr(exc, "reason", "")
+        raise ReplayError(str(exc), _EXIT_BY_REASON.get(reason, EXIT_NOT_MCAP)) from None
+    except OSError as exc:
+        raise ReplayError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except Exception as exc:  # a damaged file the reader did not foresee: no traceback
+        raise ReplayError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})",
+                          EXIT_NOT_MCAP) from None
+
+    ticks = np.asarray(contents.ticks)
+    if ticks.dtype != TICK_DTYPE:
+        ticks = ticks.astype(TICK_DTYPE)
+    metadata = dict(contents.metadata or {})
+    summary_meta = _summary_metadata(contents)
+    return ReplayLog(
+        path=path,
+        ticks=ticks,
+        events=list(contents.events),
+        metadata=metadata,
+        complete=bool(contents.complete),
+        note=str(contents.note or ""),
+        period_ns=_period_ns(metadata, ticks),
+        yaml_text=metadata.get("yaml", ""),
+        resolved=_json_dict(metadata.get("resolved_config", "")),
+        stored_summary=_json_dict(summary_meta.get("summary")) or None,
+        stored_facts=_json_dict(summary_meta.get("facts")) or None,
+        timing_histograms=_json_dict(summary_meta.get("timing_histograms")) or None,
+        attachments=dict(getattr(contents, "attachments", {}) or {}),
+    )
+
+
+def _summary_metadata(contents: Any) -> dict[str, str]:
+    """The loop's end-of-run record (``summary``/``facts``/``timing_histograms``),
+    wherever the reader put it: its own field, or merged into ``log_summary``."""
+    for name in ("summary_metadata", "log_summary"):
+        value = getattr(contents, name, None)
+        if isinstance(value, dict) and "facts" in value:
+            return value
+    records = getattr(contents, "metadata_records", None)
+    if isinstance(records, dict) and isinstance(records.get(SUMMARY_METADATA_NAME), dict):
+        return records[SUMMARY_METADATA_NAME]
+    return {}
+
+
+def _period_ns(metadata: dict[str, str], ticks: np.ndarray) -> int:
+    text = metadata.get("period_ns", "")
+    if text.isdigit() and int(text) > 0:
+        return int(text)
+    # metadata lost: the tick times are k·T on the deadline grid
+    if ticks.size >= 2:
+        dk = int(ticks["k"][-1] - ticks["k"][0])
+        if dk > 0:
+            return max(1, round((ticks["t"][-1] - ticks["t"][0]) / dk * 1e9))
+    raise ReplayError("the log has no period_ns in its metadata and too few ticks to infer it")
+
+
+def _json_dict(text: str | None) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError):
+        return {}
+    return value if isinstance(value, dict) else {}
