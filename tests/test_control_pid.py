@@ -55,7 +55,7 @@ def continuous_run(duration: float) -> tuple[np.ndarray, np.ndarray]:
     plant = G_LIN / (s**2 + A_LIN)
     controller = KP + KI / s + KD * N * s / (s + N)
     loop = control.feedback(controller * plant, 1)
-    t = np.arange(0.0, duration, 2e-5)
+    t = np.arange(0.0, duration, 5e-5)
     response = control.forced_response(loop, T=t, U=reference(t))
     return t, np.asarray(response.outputs)
 
@@ -70,7 +70,7 @@ def test_pid_matches_the_continuous_closed_loop_with_first_order_error():
         errors.append(np.max(np.abs(y_d - y_ref)))
     amplitude = np.max(np.abs(y_c))
     assert amplitude > 0.025  # it tracks the 0.03 m sine
-    assert errors[0] < 0.03 * amplitude
+    assert errors[0] < 0.005 * amplitude
     assert 1.7 < errors[0] / errors[1] < 2.3
 
 
