@@ -1,0 +1,175 @@
+"""The simulated rig's converters: the DAC it is driven through and the encoders it is
+measured with (DESIGN.md §5).
+
+DAC (Sensoray 626, 14 bit, ±10 V)::
+
+    setpoint = round(clamp(volts, ±max_count/counts_per_volt) · counts_per_volt)
+    setpoint ∈ [−max_count, max_count],   volts_out = setpoint / counts_per_volt
+
+with ``counts_per_volt = 819.1``, ``max_count = 8191`` (so full scale is exactly
+10 V and one count is 1.22 mV); ``round`` is Python's (half to even). A NaN command
+gives 0 V: the hardware must never see it. ``quantise: false`` keeps the clamp only
+(an ideal DAC, for oracle tests).
+
+Strip encoder: a quadrature counter counts edges relative to its index (here: slider
+coordinate 0), so it reports the whole number of counts the slider has passed —
+``counts = floor(x·counts_per_m + n)``, ``x_m = counts/counts_per_m`` — which reads
+low by half a count on average. The optional noise ``n`` is Gaussian, in counts, added
+before the floor (as electrical noise on the analogue edges would be), from
+``numpy.random.Generator(PCG64(seed))`` drawn in fixed blocks: the same seed gives the
+same sequence on every run. The paper's strip (300 lines/inch, ×4 quadrature) is
+``1200/0.0254 = 47 244.09`` counts/m.
+
+Crank encoder (optional, ``crank_counts_per_rev``): the same floor on ``q``, unwrapped;
+without it the loopback reports the exact crank angle.
+
+Config::
+
+    dac: {quantise: true, counts_per_volt: 819.1, max_count: 8191}
+    encoder: {counts_per_m: 47244.09, crank_counts_per_rev: 4000,
+              noise_std_counts: 0.0, seed: 0}
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drivers.config_fields import Section
+
+#: the paper's strip: 300 lines per inch, ×4 quadrature
+PAPER_COUNTS_PER_M = 1200.0 / 0.0254
+DAC_COUNTS_PER_VOLT = 819.1
+DAC_MAX_COUNT = 8191
+
+
+class Dac:
+    """Clamp and quantise a command the way the Sensoray 626 does."""
+
+    def __init__(self, counts_per_volt: float = DAC_COUNTS_PER_VOLT,
+                 max_count: int = DAC_MAX_COUNT, quantise: bool = True) -> None:
+        if not (counts_per_volt > 0.0 and max_count > 0):
+            raise ValueError("counts_per_volt and max_count must be > 0")
+        self.counts_per_volt = counts_per_volt
+        self.max_count = max_count
+        self.quantise = quantise
+        self.max_volts = max_count / counts_per_volt
+        self.setpoint = 0  # the last setpoint (0 when not quantising)
+
+    @classmethod
+    def from_config(cls, sec: Section) -> Dac:
+        dac = cls(counts_per_volt=sec.float("counts_per_volt", DAC_COUNTS_PER_VOLT, gt=0.0),
+                  max_count=sec.int("max_count", DAC_MAX_COUNT, ge=1),
+                  quantise=sec.bool("quantise", True))
+        sec.done()
+        return dac
+
+    def volts(self, volts: float) -> float:
+        """The voltage the converter actually puts out for a command."""
+        limit = self.max_volts
+        if volts != volts:                  # NaN: never to the amplifier
+            volts = 0.0
+        elif volts > limit:
+            volts = limit
+        elif volts < -limit:
+            volts = -limit
+        if not self.quantise:
+            return volts
+        setpoint = round(volts * self.counts_per_volt)
+        if setpoint > self.max_count:
+            setpoint = self.max_count
+        elif setpoint < -self.max_count:
+            setpoint = -self.max_count
+        self.setpoint = setpoint
+        return setpoint / self.counts_per_volt
+
+    def describe(self) -> str:
+        if not self.quantise:
+            return f"ideal DAC ±{self.max_volts:g} V"
+        bits = math.ceil(math.log2(2 * self.max_count + 1))
+        return f"DAC {bits}-bit ±{self.max_volts:g} V ({self.counts_per_volt:g} counts/V)"
+
+
+class GaussianNoise:
+    """Standard normal draws from a seeded PCG64, pre-drawn in blocks of Python floats
+    (one ``numpy`` call per block, not per sample)."""
+
+    BLOCK = 4096
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.Generator(np.random.PCG64(self.seed))
+        self._block: list[float] = []
+        self._i = 0
+
+    def draw(self) -> float:
+        if self._i == len(self._block):
+            self._block = self._rng.standard_normal(self.BLOCK).tolist()
+            self._i = 0
+        value = self._block[self._i]
+        self._i += 1
+        return value
+
+
+class StripEncoder:
+    """Slider position → counts (floor), with optional Gaussian noise in counts."""
+
+    def __init__(self, counts_per_m: float = PAPER_COUNTS_PER_M, noise_std_counts: float = 0.0,
+                 seed: int = 0) -> None:
+        if not counts_per_m > 0.0:
+            raise ValueError(f"counts_per_m must be > 0, got {counts_per_m!r}")
+        self.counts_per_m = counts_per_m
+        self.noise_std_counts = noise_std_counts
+        self.noise = GaussianNoise(seed) if noise_std_counts > 0.0 else None
+
+    def reset(self) -> None:
+        if self.noise is not None:
+            self.noise.reset()
+
+    def counts(self, x_m: float) -> int:
+        raw = x_m * self.counts_per_m
+        if self.noise is not None:
+            raw += self.noise_std_counts * self.noise.draw()
+        return math.floor(raw)
+
+    def describe(self) -> str:
+        text = f"encoder {self.counts_per_m:g} counts/m"
+        if self.noise is not None:
+            text += f", noise σ={self.noise_std_counts:g} counts (seed {self.noise.seed})"
+        return text
+
+
+class CrankEncoder:
+    """Crank angle → the angle of the whole counts it has passed (unwrapped)."""
+
+    def __init__(self, counts_per_rev: int) -> None:
+        if counts_per_rev < 1:
+            raise ValueError(f"counts_per_rev must be ≥ 1, got {counts_per_rev!r}")
+        self.counts_per_rev = counts_per_rev
+        self._per_rad = counts_per_rev / (2.0 * math.pi)
+        self._rad_per_count = 2.0 * math.pi / counts_per_rev
+
+    def angle_rad(self, q_rad: float) -> float:
+        return math.floor(q_rad * self._per_rad) * self._rad_per_count
+
+
+def read_encoders(sec: Section, has_crank: bool) -> tuple[StripEncoder, CrankEncoder | None]:
+    """The ``encoder:`` section; ``crank_counts_per_rev`` only where there is a crank."""
+    strip = StripEncoder(
+        counts_per_m=sec.float("counts_per_m", PAPER_COUNTS_PER_M, gt=0.0),
+        noise_std_counts=sec.float("noise_std_counts", 0.0, ge=0.0),
+        seed=sec.int("seed", 0, ge=0),
+    )
+    crank = None
+    if has_crank:
+        cpr = sec.int("crank_counts_per_rev", None, ge=1)   # absent: the exact angle
+        crank = CrankEncoder(cpr) if cpr is not None else None
+    elif sec.has("crank_counts_per_rev"):
+        raise sec.error("crank_counts_per_rev", "only for a crank mechanism "
+                        "(mechanism linear has no crank)")
+    sec.done()
+    return strip, crank
