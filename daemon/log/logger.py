@@ -1,17 +1,21 @@
 """The logger process: drains the rings into the MCAP file (DESIGN.md §6).
 
-Started by :meth:`daemon.log.run_log.RunLog.start` as ``python -m daemon.log.logger``
-with the ring's fd inherited and a JSON spec on stdin. It
+Started by :meth:`daemon.log.run_log.RunLog.start` as ``python -m daemon.log.logger_main``
+with the ring's fd inherited. Its stdin is a pipe from the loop carrying two JSON
+lines: the spec at start, and the end-of-run metadata at close (merged into the
+``sliderctl.log_summary`` record; EOF instead when the loop died). It
 
-- ignores SIGINT and SIGTERM (systemd signals the whole cgroup on stop; the loop
-  decides when the run ends), and drops any real-time policy it inherited;
+- ignores SIGINT and SIGTERM (set in :mod:`daemon.log.logger_main`: systemd signals
+  the whole cgroup on stop, and the loop decides when the run ends), and drops any
+  real-time policy it inherited;
 - polls the rings every ``poll_s`` (5 ms by default) and writes what it finds in
   batches; every ``flush_s`` it closes the open chunk and fsyncs (bounded loss);
 - finishes — drains everything left, writes the summary and footer — when the loop
   sets the stop word or when the loop's process is gone (its parent pid changed), so
   a SIGKILLed loop still leaves a complete, indexed file;
 - on a write error (disk full, …) publishes FAILED and a reason in the ring, cuts the
-  file back to its last good flush and exits (status 1).
+  file back to its last good flush and exits (status 1);
+- prints the terminal status line, when asked to (:mod:`daemon.log.status`).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from __future__ import annotations
 import errno
 import json
 import os
-import signal
+import select
 import sys
 import time
 import traceback
@@ -29,9 +33,12 @@ from dataclasses import dataclass
 from daemon.log.log_file import FdStream, LogFileWriter
 from daemon.log.record import Level
 from daemon.log.ring import LoggerState, RingReader, SharedRing
+from daemon.log.status import StatusLine
 
 #: ticks per drain; bounds the memory of one batch (≈ 1.2 MB)
 MAX_BATCH = 8192
+#: how long to wait for the loop's end-of-run metadata once told to stop
+END_METADATA_TIMEOUT_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -48,9 +55,12 @@ class LoggerSpec:
     flush_s: float
     parent_pid: int
     poll_s: float = 0.005
+    status_interval_s: float = 0.0   # 0: no status line
+    status_tty: bool = False
 
     def to_json(self) -> bytes:
-        return json.dumps(self.__dict__).encode("utf-8")
+        """One line (JSON escapes every newline)."""
+        return json.dumps(self.__dict__).encode("utf-8") + b"\n"
 
     @classmethod
     def from_json(cls, raw: bytes) -> LoggerSpec:
@@ -76,6 +86,8 @@ class LoggerCore:
         flush_s: float,
         poll_s: float,
         parent_alive: Callable[[], bool],
+        end_metadata: Callable[[], dict[str, str]] = dict,
+        status: StatusLine | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
@@ -84,6 +96,8 @@ class LoggerCore:
         self._flush_s = flush_s
         self._poll_s = poll_s
         self._parent_alive = parent_alive
+        self._end_metadata = end_metadata
+        self._status = status
         self._clock = clock
         self._sleep = sleep
         self._drops_reported = 0
@@ -98,6 +112,8 @@ class LoggerCore:
                 ended = self._end_reason()
                 moved = self._drain_once()
                 now = self._clock()
+                if self._status is not None:
+                    self._status.maybe_print(now, self._reader.ticks_dropped())
                 if now >= next_flush:
                     self._flush()
                     next_flush = now + self._flush_s
@@ -126,6 +142,8 @@ class LoggerCore:
             self._writer.add_event(*event)
         ticks = self._reader.drain_ticks(MAX_BATCH)
         self._writer.add_ticks(ticks)
+        if self._status is not None:
+            self._status.update(ticks)
         self._report()
         return len(ticks) + len(events)
 
@@ -148,13 +166,15 @@ class LoggerCore:
 
     def _finish(self, ended: str) -> None:
         self._note_drops()
-        w = self._writer
-        summary = {
+        if self._status is not None:
+            self._status.end()
+        summary = self._end_metadata() if ended == "stop requested" else {}
+        summary.update({
             "ticks_dropped": str(self._reader.ticks_dropped()),
             "events_dropped": str(self._reader.events_dropped()),
             "ended": ended,
-        }
-        w.finish(summary)
+        })
+        self._writer.finish(summary)
         self._report()
         self._reader.set_state(LoggerState.FINISHED)
 
@@ -171,7 +191,42 @@ class LoggerCore:
         self._reader.fail(reason)
 
 
-def _drop_realtime() -> None:
+class LoopPipe:
+    """The loop's side of stdin: newline-terminated JSON lines, read with a timeout."""
+
+    def __init__(self, fd: int = 0) -> None:
+        self._fd = fd
+        self._buf = b""
+
+    def read_line(self, timeout_s: float | None = None,
+                  alive: Callable[[], bool] = lambda: True) -> bytes:
+        """The next line without its newline; b"" at EOF, timeout, or a dead loop."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while b"\n" not in self._buf:
+            ready, _, _ = select.select([self._fd], [], [], 0.05)
+            if ready:
+                chunk = os.read(self._fd, 1 << 16)
+                if not chunk:
+                    break
+                self._buf += chunk
+            elif (deadline is not None and time.monotonic() > deadline) or not alive():
+                break
+        line, newline, rest = self._buf.partition(b"\n")
+        self._buf = rest
+        return line if newline else b""
+
+    def end_metadata(self, alive: Callable[[], bool]) -> dict[str, str]:
+        """The loop's end-of-run record; {} when it sent none (or nothing usable)."""
+        try:
+            value = json.loads(self.read_line(END_METADATA_TIMEOUT_S, alive) or b"{}")
+        except ValueError:
+            return {}
+        if not isinstance(value, dict):
+            return {}
+        return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in value.items()}
+
+
+def drop_realtime() -> None:
     """The logger must never compete with the loop at real-time priority."""
     try:
         if os.sched_getscheduler(0) != os.SCHED_OTHER:
@@ -189,7 +244,7 @@ def _fsync_dir(path: str) -> None:
         os.close(fd)
 
 
-def serve(spec: LoggerSpec) -> int:
+def serve(spec: LoggerSpec, pipe: LoopPipe) -> int:
     """Open the file, publish RUNNING, run the core; every failure goes to the ring."""
     ring = SharedRing.attach(spec.ring_fd)
     reader = RingReader(ring)
@@ -211,8 +266,15 @@ def serve(spec: LoggerSpec) -> int:
             return 1
         reader.set_state(LoggerState.RUNNING)
         parent = spec.parent_pid
+
+        def parent_alive() -> bool:
+            return os.getppid() == parent
+
+        status = StatusLine(sys.stderr, spec.status_interval_s, tty=spec.status_tty)
         core = LoggerCore(reader, writer, flush_s=spec.flush_s, poll_s=spec.poll_s,
-                          parent_alive=lambda: os.getppid() == parent)
+                          parent_alive=parent_alive,
+                          end_metadata=lambda: pipe.end_metadata(parent_alive),
+                          status=status if status.enabled else None)
         return core.run()
     except Exception as exc:  # a bug: keep the file readable and say so in the ring
         traceback.print_exc()
@@ -222,15 +284,3 @@ def serve(spec: LoggerSpec) -> int:
         return 1
     finally:
         ring.close()
-
-
-def main() -> int:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    _drop_realtime()
-    spec = LoggerSpec.from_json(sys.stdin.buffer.read())
-    return serve(spec)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -213,7 +213,11 @@ class _Walk:
         (records_len,) = _U64.unpack_from(body, 32 + name_len)
         compressed = body[40 + name_len : 40 + name_len + records_len]
         if compression == "zstd":
-            records = self._zstd.decompress(compressed, max_output_size=size)
+            try:
+                records = self._zstd.decompress(compressed, max_output_size=size)
+            except zstandard.ZstdError:
+                self.skipped_chunks.append(offset)
+                return
         elif compression == "":
             records = bytes(compressed)
         else:

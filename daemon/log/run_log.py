@@ -22,7 +22,9 @@ kernel whether the process still exists (``waitpid(WNOHANG)``: one syscall per
 
 from __future__ import annotations
 
+import json
 import os
+import select
 import subprocess
 import sys
 import time
@@ -101,8 +103,15 @@ class RunLog:
         ring_events: int = 1024,
         flush_s: float = 1.0,
         block_when_full: bool = False,
+        status_interval_s: float = 0.0,
+        status_stream_tty: bool = False,
     ) -> RunLog:
         """Create the rings, spawn the logger, and wait until it has the file open.
+
+        ``block_when_full`` is for simulated time only: a push on a full ring waits for
+        the logger instead of dropping. ``status_interval_s > 0`` makes the logger print
+        the terminal status line that often (rewriting it in place when
+        ``status_stream_tty``).
 
         Raises :class:`LogError` when the file cannot be created (missing or
         unwritable directory, file exists) or the logger does not come up, so that
@@ -115,13 +124,14 @@ class RunLog:
         spec = LoggerSpec(
             ring_fd=ring.fd, path=str(path), metadata=dict(metadata), yaml_text=yaml_text,
             yaml_name=yaml_name, start_wall_ns=start_wall_ns, period_ns=period_ns,
-            flush_s=flush_s, parent_pid=os.getpid(),
+            flush_s=flush_s, parent_pid=os.getpid(), status_interval_s=status_interval_s,
+            status_tty=status_stream_tty,
         )
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (_ROOT, env.get("PYTHONPATH")) if p)
         try:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "daemon.log.logger"],
+                [sys.executable, "-m", "daemon.log.logger_main"],
                 stdin=subprocess.PIPE, pass_fds=(ring.fd,), env=env,
             )
         except OSError as exc:
@@ -130,12 +140,13 @@ class RunLog:
         try:
             assert proc.stdin is not None
             proc.stdin.write(spec.to_json())
-            proc.stdin.close()
+            proc.stdin.flush()  # the pipe stays open: the end-of-run metadata follows
         except OSError:
             pass  # the child died before reading; _wait_running says why
         try:
             _wait_running(ring, proc, path)
         except LogError:
+            _send_and_close(proc, b"", time.monotonic())
             ring.close()
             raise
         return cls(ring, proc, path, period_ns, block_when_full)
@@ -181,12 +192,37 @@ class RunLog:
     def logger_pid(self) -> int:
         return self._proc.pid
 
+    @property
+    def ticks_pushed(self) -> int:
+        return self._writer.ticks_pushed
+
+    @property
+    def ticks_dropped(self) -> int:
+        """Ticks refused because the ring was full (``dropped_log_records``)."""
+        return self._writer.ticks_dropped
+
+    @property
+    def events_pushed(self) -> int:
+        return self._writer.events_pushed
+
+    @property
+    def events_dropped(self) -> int:
+        return self._writer.events_dropped
+
     # -- end -----------------------------------------------------------------------
-    def close(self, timeout_s: float = 10.0) -> LogStats:
-        """Ask the logger to drain and finish, wait for it, and say what was kept."""
+    def close(self, timeout_s: float = 10.0,
+              final_metadata: dict[str, str] | None = None) -> LogStats:
+        """Ask the logger to drain and finish, wait for it, and say what was kept.
+
+        ``final_metadata`` (e.g. the run's summary as JSON strings) is merged into the
+        file's ``sliderctl.log_summary`` record; values that are not strings are
+        stored as JSON. Only the first call acts; later calls return the same stats.
+        """
         if self._stats is not None:
             return self._stats
         self._writer.request_stop()
+        line = json.dumps(final_metadata or {}).encode("utf-8") + b"\n"
+        _send_and_close(self._proc, line, time.monotonic() + timeout_s)
         try:
             status = self._proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
@@ -241,6 +277,31 @@ class RunLog:
                 if not self.logger_ok():
                     return False
         return True
+
+
+def _send_and_close(proc: subprocess.Popen[bytes], data: bytes, deadline: float) -> None:
+    """Write the last line to the logger's stdin without ever blocking past deadline."""
+    pipe = proc.stdin
+    if pipe is None or pipe.closed:
+        return
+    fd = pipe.fileno()
+    try:
+        os.set_blocking(fd, False)
+        view = memoryview(data)
+        while view:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or proc.poll() is not None:
+                break
+            _, ready, _ = select.select([], [fd], [], min(remaining, 0.05))
+            if ready:
+                view = view[os.write(fd, view):]
+    except OSError:
+        pass  # the logger is gone (EPIPE): close() reports that from its state
+    finally:
+        try:
+            pipe.close()
+        except OSError:
+            pass
 
 
 def _check_arguments(metadata: dict[str, str], period_ns: int, flush_s: float,

@@ -1,0 +1,31 @@
+"""Entry point of the logger process: ``python -m daemon.log.logger_main``.
+
+Kept apart from :mod:`daemon.log.logger` so that running it does not import the
+module it executes twice. SIGINT and SIGTERM are ignored from here on; a signal in the
+instant before (interpreter start-up) can only kill a logger that has not opened its
+file yet, and :meth:`RunLog.start <daemon.log.run_log.RunLog.start>` then fails before
+anything is armed.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+from daemon.log.logger import LoggerSpec, LoopPipe, drop_realtime, serve
+
+
+def main() -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    drop_realtime()
+    pipe = LoopPipe(sys.stdin.fileno())
+    line = pipe.read_line()
+    if not line:
+        print("sliderctl logger: no spec on stdin", file=sys.stderr)
+        return 2
+    return serve(LoggerSpec.from_json(line), pipe)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
