@@ -63,10 +63,8 @@ CONTROLLER_TYPES = ("pole_placement", "sliding_mode", "pid")
 
 
 def _parse_b_error(sec: Section) -> BErrorConfig | None:
-    if not sec.has("b_error"):
-        sec.section("b_error")  # mark as known
-        return None
-    return parse_b_error(sec.section("b_error"))
+    sub = sec.section("b_error")  # (also marks the key as known when absent or null)
+    return parse_b_error(sub) if sec.raw.get("b_error") is not None else None
 
 
 def _parse_pole_placement(sec: Section) -> PolePlacementConfig:
@@ -119,8 +117,9 @@ def _parse_sliding_mode(sec: Section) -> SlidingModeConfig:
 
 
 def _parse_pid(sec: Section) -> PidConfig:
-    if sec.has("b_error"):
+    if sec.raw.get("b_error") is not None:
         raise sec.error("b_error", "applies to controllers that use b; pid does not")
+    sec.section("b_error")  # a null b_error is accepted (absent)
     return PidConfig(
         kp=sec.float("kp", ge=0.0),
         ki=sec.float("ki", ge=0.0),
