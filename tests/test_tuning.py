@@ -37,7 +37,7 @@ def test_paper_simulation_numbers():
 def test_paper_rig_numbers():
     """§VI: m = 4.5e-4 kg, ωn² = 40, ξ = 1, λ = 5, |d| = g → k1 = 40, k2 ≈ 12.65 (the
     paper: ≈ 13), C = [0.00225, 0.00045] (printed 0.0023, 0.0005), F = 0.0044, K = 0.0045."""
-    t = tune(4.5e-4, wn2=40.0, zeta=1.0, pole=5.0, disturbance=G_M_S2)
+    t = tune(4.5e-4, wn2=40.0, zeta=1.0, pole=5.0, disturbance_m_s2=G_M_S2)
     assert t.k1 == pytest.approx(40.0)
     assert round(t.k2, 2) == 12.65
     assert t.C == pytest.approx((0.00225, 0.00045))
@@ -59,7 +59,7 @@ def test_random_models_get_the_requested_poles(seed):
     wn = 10 ** rng.uniform(-0.5, 2)
     zeta = rng.uniform(0.1, 3.0)
     lam = 10 ** rng.uniform(-1, 2)
-    t = tune(mass, wn=wn, zeta=zeta, pole=lam, disturbance=rng.uniform(0, 10))
+    t = tune(mass, wn=wn, zeta=zeta, pole=lam, disturbance_m_s2=rng.uniform(0, 10))
     requested = np.sort_complex(np.roots([1.0, 2 * zeta * wn, wn * wn]))
 
     # pole placement: the controller the loop builds, in closed loop with ẍ = b·u + d.
@@ -96,9 +96,9 @@ def test_random_models_get_the_requested_poles(seed):
     ({"wn2": None}, "tune: wn2: give exactly one of wn2 and wn, got 'neither'"),
     ({"zeta": 0.0}, "tune: zeta: must be a finite number > 0, got 0.0"),
     ({"pole": -5.0}, "tune: pole: must be > 0: it is the magnitude λ of the sliding pole −λ "
-                     "(the paper's 'λ = −5' is pole 5), got -5.0"),
-    ({"disturbance": -9.81}, "tune: disturbance: must be a number >= 0 (the bound |d| "
-                             "[m/s^2]), got -9.81"),
+                     "(a pole the paper writes as 'λ = -5' is pole 5), got -5.0"),
+    ({"disturbance_m_s2": -9.81},
+     "tune: disturbance_m_s2: must be a number >= 0 (the bound |d|), got -9.81"),
     ({"margin_m_s2": -1.0}, "tune: margin_m_s2: must be a finite number >= 0, got -1.0"),
 ])
 def test_bad_inputs_are_explained_before_computing(kwargs, message):
@@ -110,7 +110,7 @@ def test_bad_inputs_are_explained_before_computing(kwargs, message):
 
 
 def test_report_and_json():
-    t = tune(4.5e-4, wn2=40.0, zeta=1.0, pole=5.0, disturbance=G_M_S2)
+    t = tune(4.5e-4, wn2=40.0, zeta=1.0, pole=5.0, disturbance_m_s2=G_M_S2)
     text = format_tuning(t)
     for fragment in ("k1 = 40", "k2 = 12.6491", "C = [0.00225, 0.00045]", "F = |d|/b = 0.0044145 N",
                      "K = (|d| + margin)/b = 0.0045045 N",

@@ -89,19 +89,19 @@ def tune(
     pole: float,
     wn2: float | None = None,
     wn: float | None = None,
-    disturbance: float | None = None,
+    disturbance_m_s2: float | None = None,
     margin_m_s2: float = DEFAULT_MARGIN_M_S2,
 ) -> Tuning:
     """Pole-placement gains, SMC surface and gain for ``m·ẍ + v = u`` (paper §V).
 
     Give exactly one of ``wn2`` (ωn² [rad²/s²], the paper's form) and ``wn`` [rad/s].
-    ``pole`` is the magnitude λ > 0 (the paper writes "λ = −5"). ``disturbance`` is the
-    bound ``|d|`` [m/s²] (None or 0: no disturbance; ``G_M_S2`` = 9.81 of
+    ``pole`` is the magnitude λ > 0 (the paper writes "λ = −5"). ``disturbance_m_s2`` is
+    the bound ``|d|`` (None or 0: no disturbance; ``G_M_S2`` = 9.81 of
     :mod:`daemon.control.model` for a vertical slider). ``margin_m_s2`` sets K (module
     doc). Raises :class:`TuningError` (a ConfigError and a ValueError) naming the
     parameter when an input is invalid.
 
-    >>> t = tune(4.5e-4, wn2=40, zeta=1, pole=5, disturbance=9.81)
+    >>> t = tune(4.5e-4, wn2=40, zeta=1, pole=5, disturbance_m_s2=9.81)
     >>> round(t.k1, 3), round(t.k2, 2), [round(c, 5) for c in t.C], round(t.F, 4)
     (40.0, 12.65, [0.00225, 0.00045], 0.0044)
     """
@@ -113,13 +113,13 @@ def tune(
     if isinstance(pole, (int, float)) and not isinstance(pole, bool) and pole < 0:
         raise TuningError(
             "pole", "must be > 0: it is the magnitude λ of the sliding pole −λ "
-            "(the paper's 'λ = −5' is pole 5)", pole,
+            f"(a pole the paper writes as 'λ = {pole:g}' is pole {-pole:g})", pole,
         )
     pole = _positive("pole", pole)
-    dist = 0.0 if disturbance is None else disturbance
+    dist = 0.0 if disturbance_m_s2 is None else disturbance_m_s2
     if isinstance(dist, bool) or not isinstance(dist, (int, float)) or not dist >= 0.0:
         raise TuningError(
-            "disturbance", "must be a number >= 0 (the bound |d| [m/s^2])", dist
+            "disturbance_m_s2", "must be a number >= 0 (the bound |d|)", dist
         )
     if isinstance(margin_m_s2, bool) or not isinstance(margin_m_s2, (int, float)) \
             or not margin_m_s2 >= 0.0 or not math.isfinite(margin_m_s2):
