@@ -30,6 +30,8 @@ from daemon.replay.source import ReplayLog
 
 #: envelope slices per line: about two per pixel column of a time axis
 ENVELOPE_BINS = 2000
+#: more reference periods than this are drawn as a filled step outline, not bars
+MAX_BARS = 60
 
 _C_REF, _C_MEAS, _C_CMD, _C_ALT, _C_LIMIT = "#444444", "#1f77b4", "#2ca02c", "#d62728", "#d62728"
 
@@ -55,8 +57,9 @@ def envelope(t: np.ndarray, y: np.ndarray, n_bins: int = ENVELOPE_BINS
 
 
 def plot_log(log: ReplayLog, summary: dict, path: str | Path, *,
-             counterfactual=None, n_bins: int = ENVELOPE_BINS) -> None:
-    """Write the 5-panel PNG of ``log`` (``summary`` from :func:`replay_summary`)."""
+             counterfactual=None, n_bins: int = ENVELOPE_BINS):
+    """Write the 5-panel PNG of ``log`` (``summary`` from :func:`replay_summary`);
+    returns the matplotlib Figure."""
     from matplotlib.figure import Figure
 
     ticks = log.ticks
@@ -128,6 +131,7 @@ def plot_log(log: ReplayLog, summary: dict, path: str | Path, *,
         title += f"\nINCOMPLETE LOG: {log.note}"
     fig.suptitle(title, fontsize=12)
     fig.savefig(path)
+    return fig
 
 
 def _mm(v: float) -> str:
@@ -172,7 +176,10 @@ def _ise_panel(ax, summary: dict) -> None:
         ax.set_yticks([])
         return
     idx = np.arange(1, len(ise) + 1)
-    ax.bar(idx, ise, color=_C_MEAS, width=0.8)
+    if len(ise) <= MAX_BARS:
+        ax.bar(idx, ise, color=_C_MEAS, width=0.8)
+    else:  # hundreds of thin bars alias into stripes: one filled step outline instead
+        ax.stairs(ise, np.arange(0.5, len(ise) + 1), fill=True, color=_C_MEAS)
     ax.set_xlabel("period n")
     ax.set_ylabel("ISE [m²·s]  (∫(100·e)² dt)")
     if len(ise) <= 20:

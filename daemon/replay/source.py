@@ -12,8 +12,9 @@ command needs on top of the raw contents:
   ``exit_reason = "unknown (log truncated)"`` and ``exit_code = None`` (unknown).
 
 Bad input becomes a :class:`ReplayError` carrying the replay exit code (module
-:mod:`daemon.replay` lists them): not MCAP → 5, newer format → 6, no ``/sliderctl/tick``
-→ 7, anything else unreadable (no such file, a directory, permissions) → 2.
+:mod:`daemon.replay` lists them): not MCAP, or damaged beyond reading → 5; a newer format
+version (or a tick schema other than this build's) → 6; no ``/sliderctl/tick`` (nor
+metadata to replay) → 7; no such file, a directory, no permission → 2.
 A truncated file is not an error: ``complete`` is False and ``note`` says what was read.
 """
 
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from daemon.log.record import TICK_DTYPE
+from daemon.log.record import TICK_DTYPE, TICK_TOPIC
 from daemon.replay import (
     EXIT_NEWER_FORMAT,
     EXIT_NO_TICK_TOPIC,
@@ -187,6 +188,10 @@ def open_log(path: str | Path) -> ReplayLog:
         ticks = ticks.astype(TICK_DTYPE)
     metadata = dict(contents.metadata or {})
     summary_meta = _summary_metadata(contents)
+    period_ns = _period_ns(metadata, ticks)
+    if period_ns is None:
+        raise ReplayError(f"{path}: no {TICK_TOPIC} records and no experiment metadata to "
+                          f"replay ({contents.note})", EXIT_NO_TICK_TOPIC)
     return ReplayLog(
         path=path,
         ticks=ticks,
@@ -194,7 +199,7 @@ def open_log(path: str | Path) -> ReplayLog:
         metadata=metadata,
         complete=bool(contents.complete),
         note=str(contents.note or ""),
-        period_ns=_period_ns(metadata, ticks),
+        period_ns=period_ns,
         yaml_text=metadata.get("yaml", ""),
         resolved=_json_dict(metadata.get("resolved_config", "")),
         stored_summary=_json_dict(summary_meta.get("summary")) or None,
@@ -217,16 +222,16 @@ def _summary_metadata(contents: Any) -> dict[str, str]:
     return {}
 
 
-def _period_ns(metadata: dict[str, str], ticks: np.ndarray) -> int:
+def _period_ns(metadata: dict[str, str], ticks: np.ndarray) -> int | None:
+    """From the metadata; when that was lost, from the ticks (``t = k·T``)."""
     text = metadata.get("period_ns", "")
     if text.isdigit() and int(text) > 0:
         return int(text)
-    # metadata lost: the tick times are k·T on the deadline grid
     if ticks.size >= 2:
         dk = int(ticks["k"][-1] - ticks["k"][0])
         if dk > 0:
             return max(1, round((ticks["t"][-1] - ticks["t"][0]) / dk * 1e9))
-    raise ReplayError("the log has no period_ns in its metadata and too few ticks to infer it")
+    return None
 
 
 def _json_dict(text: str | None) -> dict[str, Any]:

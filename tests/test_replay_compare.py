@@ -1,0 +1,92 @@
+"""``sliderctl compare``: one row per log, the numbers of each log's replay summary."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from daemon.cli import main
+from daemon.log.record import TickFlag
+from daemon.replay import EXIT_NOT_MCAP
+from daemon.replay.compare import ROW_KEYS, compare_logs, format_table
+from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_log
+
+
+@pytest.fixture
+def logs(tmp_path):
+    """Three logs with known, different errors: the synthetic run, its error ×3, and a
+    truncated copy of the first."""
+    base = synthetic_ticks(5000, seed=1)
+    worse = base.copy()
+    worse["e"] *= 3.0
+    paths = []
+    for name, ticks, finish in (("a.mcap", base, True), ("b.mcap", worse, True),
+                                ("c.mcap", base, False)):
+        path = tmp_path / name
+        meta = synthetic_metadata(ticks)
+        if name == "b.mcap":
+            meta["yaml"] = meta["yaml"].replace("pole_placement, wn2: 15, zeta: 1",
+                                                "sliding_mode, pole: 10, gain: 0.0045")
+        write_log(path, ticks, metadata=meta, period_ns=1_000_000, finish=finish)
+        paths.append(str(path))
+    return paths, base
+
+
+def test_rows_hold_each_logs_figures(logs):
+    paths, base = logs
+    rows, errors = compare_logs(paths)
+    assert errors == []
+    assert [r["log"] for r in rows] == paths
+    assert all(tuple(r) == ROW_KEYS for r in rows)
+    counted = (base["flags"] & TickFlag.BLEND) == 0
+    rms = float(np.sqrt(np.mean(base["e"][counted] ** 2)))
+    a, b, c = rows
+    assert a["rms_error_m"] == pytest.approx(rms, rel=1e-12)
+    assert b["rms_error_m"] == pytest.approx(3 * rms, rel=1e-12)
+    assert b["ise_total"] == pytest.approx(9 * a["ise_total"], rel=1e-12)
+    assert b["max_abs_error_m"] == pytest.approx(3 * a["max_abs_error_m"], rel=1e-12)
+    assert a["controller"] == "pole_placement" and b["controller"] == "sliding_mode"
+    assert a["overruns"] == 1 and a["saturated_ticks"] == int(
+        np.count_nonzero(base["flags"] & TickFlag.SATURATED))
+    assert (a["log_complete"], c["log_complete"]) == (True, False)
+    assert c["rms_error_m"] == a["rms_error_m"]  # every flushed tick was kept
+
+
+def test_text_table(logs, capsys):
+    paths, _ = logs
+    assert main(["compare", *paths]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["log", "experiment", "controller", "RMS", "[mm]",
+                                "max|e|", "[mm]", "ISE", "total", "overruns", "saturated"]
+    assert set(lines[1]) <= {"-", " "}
+    assert len(lines) == 2 + 3
+    rows, _ = compare_logs(paths)
+    for line, row in zip(lines[2:], rows, strict=True):
+        cells = line.split()
+        assert cells[0] == row["log"].rsplit("/", 1)[1]
+        assert f"{row['rms_error_m'] * 1e3:.4g}" in cells
+        assert f"{row['ise_total']:.4g}" in cells
+    assert "(truncated)" in lines[4]
+
+
+def test_json_and_a_bad_log(logs, tmp_path, capsys):
+    paths, _ = logs
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("not a log")
+    code = main(["compare", paths[0], str(bad), paths[1], "--json"])
+    captured = capsys.readouterr()
+    assert code == EXIT_NOT_MCAP
+    assert "Traceback" not in captured.err and "not an MCAP file" in captured.err
+    data = json.loads(captured.out)
+    assert [r["log"] for r in data["logs"]] == [paths[0], paths[1]]
+    assert data["errors"][0]["log"] == str(bad)
+    assert data["errors"][0]["exit_code"] == EXIT_NOT_MCAP
+
+
+def test_format_table_shows_na_for_nan():
+    row = dict.fromkeys(ROW_KEYS, 0)
+    row.update(log="x.mcap", experiment="e", controller="pid", rms_error_m=float("nan"),
+               max_abs_error_m=float("nan"), ise_total=0.0, log_complete=True)
+    assert "n/a" in format_table([row]).splitlines()[2]

@@ -1,0 +1,143 @@
+"""The replay summary: the same keys and numbers as ``sliderctl run``, by the same code."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from daemon.cli import _json_safe, main
+from daemon.log.record import TickFlag
+from daemon.replay.report import format_replay_summary, replay_summary
+from daemon.replay.source import open_log
+from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_log
+from daemon.summary import RunFacts, summarize
+
+PERIOD_NS = 1_000_000
+
+
+def _facts(**changes) -> dict:
+    facts = RunFacts(experiment="synthetic_sine", controller="pole_placement",
+                     exit_reason="completed", exit_code=0, log_path="elsewhere.mcap",
+                     period_s=PERIOD_NS * 1e-9, reference_period_s=2.0, duration_s=6.0,
+                     dropped_log_records=2, realtime=[{"name": "fifo", "requested": 80,
+                                                       "ok": False, "detail": "EPERM"}])
+    d = facts.to_dict()
+    d.update(changes)
+    return d
+
+
+@pytest.fixture
+def log_with_facts(tmp_path):
+    ticks = synthetic_ticks(6000)
+    path = tmp_path / "run.mcap"
+    write_log(path, ticks, metadata=synthetic_metadata(ticks), period_ns=PERIOD_NS,
+              end_record={"facts": json.dumps(_facts())})
+    return path, ticks
+
+
+def test_replay_equals_summarize_on_the_in_memory_columns(log_with_facts):
+    """Through the MCAP file and back, every figure is the one the loop would compute
+    from its own columns (same function, same bits)."""
+    path, ticks = log_with_facts
+    facts = RunFacts(**_facts(log_path=str(path)))
+    want = summarize(ticks["t"], ticks["k"], ticks["e"], ticks["flags"],
+                     ticks["wake_latency_ns"], ticks["compute_ns"], facts)
+    got = replay_summary(open_log(path))
+    assert list(got)[: len(want)] == list(want)       # run's keys first, same order
+    assert {k: got[k] for k in want} == want
+    assert got["log_complete"] is True
+
+
+def test_metrics_against_a_direct_computation(log_with_facts):
+    """RMS, max |e| and ISE from scratch: counted ticks are those outside the blend and
+    the stop ramp; ISE = Σ (100·e)²·Δt with Δt = (k − k_prev)·T, windows of 2 s."""
+    path, ticks = log_with_facts
+    s = replay_summary(open_log(path))
+    counted = (ticks["flags"] & (TickFlag.BLEND | TickFlag.STOPPING)) == 0
+    e = ticks["e"][counted]
+    assert s["rms_error_m"] == pytest.approx(math.sqrt(np.mean(e * e)), rel=1e-12)
+    assert s["max_abs_error_m"] == np.max(np.abs(e))
+    steps = np.diff(ticks["k"], prepend=-1)[counted]
+    ise = (100.0 * e) ** 2 * steps * 1e-3
+    assert s["ise_total"] == pytest.approx(ise.sum(), rel=1e-12)
+    window = np.floor(ticks["t"][counted] / 2.0 + 1e-9).astype(int)
+    per = [ise[window == w].sum() for w in range(window.min(), 3)]  # 3 complete periods
+    assert s["ise_per_period"] == pytest.approx(per, rel=1e-12)
+    assert s["skipped_ticks"] == 1 and s["overruns"] == 1
+    assert s["saturated_ticks"] == int(np.count_nonzero(ticks["flags"] & TickFlag.SATURATED))
+
+
+def test_facts_are_the_stored_ones(log_with_facts):
+    path, _ = log_with_facts
+    s = replay_summary(open_log(path))
+    assert s["exit_reason"] == "completed" and s["exit_code"] == 0
+    assert s["dropped_log_records"] == 2
+    assert s["realtime"][0]["detail"] == "EPERM"
+    assert s["log_path"] == str(path)  # the replayed path, not the recorded one
+
+
+def test_timing_figures_and_histograms(log_with_facts):
+    path, ticks = log_with_facts
+    s = replay_summary(open_log(path))
+    lat = np.sort(ticks["wake_latency_ns"])
+    assert s["wake_latency_us"]["max"] == lat[-1] / 1e3
+    assert s["wake_latency_us"]["p50"] == lat[math.ceil(0.5 * lat.size) - 1] / 1e3
+    hist = s["timing_histograms"]["wake_latency"]
+    assert sum(hist["counts"]) + hist["below"] + hist["above"] == ticks.size
+
+
+def test_text_summary_mentions_an_incomplete_log(tmp_path):
+    ticks = synthetic_ticks(3000)
+    path = tmp_path / "cut.mcap"
+    write_log(path, ticks, metadata=synthetic_metadata(ticks), period_ns=PERIOD_NS,
+              finish=False)
+    text = format_replay_summary(replay_summary(open_log(path)))
+    assert "INCOMPLETE: truncated file: read 3 000 ticks" in text
+    assert "unknown (log truncated)" in text
+
+
+# -- against a real run --------------------------------------------------------------
+HERE = Path(__file__).resolve().parent
+# the CLI in a fresh process, with the tests' fake driver registered (as test_signals)
+LAUNCH = (
+    f"import sys; sys.path[:0] = [{str(HERE.parent)!r}, {str(HERE)!r}];"
+    "from drivers import register_backend;"
+    "register_backend('fake', 'fakes', 'FakeDriver');"
+    "from daemon.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
+def _run_json(config: Path, log: Path) -> dict:
+    """``sliderctl run CONFIG --json`` in a subprocess (its own structlog set-up)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", LAUNCH, "run", str(config), "--json", "--no-status",
+         "--log", str(log)], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("changes", [
+    {},
+    {"controller": {"type": "sliding_mode", "pole": 20.0, "gain": 0.05, "wn2": None,
+                    "zeta": None, "b_error": {"relative_std": 0.5, "seed": 3}}},
+])
+def test_run_and_replay_json_agree_key_by_key(experiment_file, tmp_path, capsys, changes):
+    config = experiment_file(changes)
+    log = tmp_path / "run.mcap"
+    ran = _run_json(config, log)
+    assert main(["replay", str(log), "--json"]) == 0
+    replayed = json.loads(capsys.readouterr().out)
+    assert Path(replayed["log_path"]).resolve() == Path(ran["log_path"]).resolve()
+    for key in ran:
+        if key != "log_path":
+            assert replayed[key] == ran[key], key
+    assert replayed["log_complete"] is True
+    # and the JSON text of the common keys is identical (same float repr, NaN → null)
+    common = {k: ran[k] for k in ran if k != "log_path"}
+    assert json.dumps(_json_safe({k: replayed[k] for k in common})) == json.dumps(common)
