@@ -49,7 +49,7 @@ CONTROLLERS = {
     "pole_placement": {"type": "pole_placement", "k1": 40.0, "k2": 5.0},
     "sliding_mode": {"type": "sliding_mode", "pole": 5.0, "gain": 0.0045},
     "pid": {"type": "pid", "kp": 15.344, "ki": 1.097, "kd": 48.006,
-            "filter_n_rad_s": 1391.169, "output_limit": 10.0},
+            "n": 1391.169, "output_limit": 10.0},
     # the heaviest options: b̄ stream (block refills included) and the true Jacobian
     "sliding_mode+b_error+jacobian": {"type": "sliding_mode", "pole": 5.0, "gain": 0.0045,
                                       "boundary_layer": 1e-6,
@@ -64,7 +64,7 @@ def chain_tick(kind: str) -> Callable[[float, float, float], float]:
     if kind == "pid":
         comp_raw: dict = {"type": "none"}
     elif "jacobian" in kind:
-        comp_raw = {"type": "jacobian", "min_abs_rho_m_per_rad": 0.01}
+        comp_raw = {"type": "jacobian", "min_abs_rho": 0.01}
     else:
         comp_raw = {"type": "constant", "rho_hat_m_per_rad": 0.1}
     comp = build_compensator(parse_compensator(Section(comp_raw, "bench", "compensator")),

@@ -48,7 +48,7 @@ def test_none_passes_through():
 
 def test_jacobian_floor_keeps_the_sign_and_flags_it():
     rho = lambda q: 0.1 * math.cos(q)  # noqa: E731 — zero at q = ±π/2 (a stroke end)
-    comp = compensator({"type": "jacobian", "min_abs_rho_m_per_rad": 0.01}, rho)
+    comp = compensator({"type": "jacobian", "min_abs_rho": 0.01}, rho)
     assert comp.torque(1.0, 0.0) == pytest.approx(10.0) and not comp.floored
     assert comp.torque(1.0, math.pi / 2 - 1e-3) == pytest.approx(100.0) and comp.floored
     assert comp.torque(1.0, math.pi / 2 + 1e-3) == pytest.approx(-100.0) and comp.floored
@@ -58,7 +58,7 @@ def test_jacobian_floor_keeps_the_sign_and_flags_it():
 
 
 def test_jacobian_multiply_and_missing_angle():
-    comp = compensator({"type": "jacobian", "min_abs_rho_m_per_rad": 0.01,
+    comp = compensator({"type": "jacobian", "min_abs_rho": 0.01,
                         "mapping": "multiply"}, lambda q: 0.1 * math.cos(q))
     assert comp.torque(2.0, 0.0) == pytest.approx(0.2)
     assert comp.force(0.2, 0.0) == pytest.approx(2.0)
@@ -68,7 +68,7 @@ def test_jacobian_multiply_and_missing_angle():
 
 
 def test_jacobian_without_a_driver_jacobian_is_a_config_error():
-    cfg = parse_compensator(Section({"type": "jacobian", "min_abs_rho_m_per_rad": 0.01},
+    cfg = parse_compensator(Section({"type": "jacobian", "min_abs_rho": 0.01},
                                     "exp.yaml", "compensator"))
     with pytest.raises(ConfigError) as info:
         build_compensator(cfg, None)

@@ -18,7 +18,7 @@ A_LIN, G_LIN = 0.0281396, 0.253427  # eq. 31: ÿ = −A·y + G·w
 
 
 def pid(limit: float = 1e9, **gains):
-    raw = {"type": "pid", "kp": KP, "ki": KI, "kd": KD, "filter_n_rad_s": N,
+    raw = {"type": "pid", "kp": KP, "ki": KI, "kd": KD, "n": N,
            "output_limit": limit, **gains}
     cfg = parse_controller(Section(raw, "exp.yaml", "controller"))
     return build_controller(cfg, SliderModel(1.0, False))

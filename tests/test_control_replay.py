@@ -30,7 +30,7 @@ CONFIG = {
     "estimator": {"type": "observer", "bandwidth_hz": 20.0},
     "controller": {"type": "sliding_mode", "pole": 5.0, "gain": 0.0045,
                    "boundary_layer": 1e-6, "b_error": {"relative_std": 0.5, "seed": 11}},
-    "compensator": {"type": "jacobian", "min_abs_rho_m_per_rad": 0.02},
+    "compensator": {"type": "jacobian", "min_abs_rho": 0.02},
     "actuator": {"newton_metres_per_volt": 0.01, "max_volts": 10.0},
 }
 

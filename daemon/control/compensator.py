@@ -6,8 +6,8 @@ The slider force and the crank torque are related through ``ρx = dx/dq`` [m/rad
 - ``constant {rho_hat_m_per_rad, mapping=divide}``: a fixed estimate ``ρ̂x`` (the paper's
   rig: 0.1), away from the stroke-end singularities. ``divide`` (the paper's, eq. 23):
   ``τ = u/ρ̂x``; ``multiply``: ``τ = ρ̂x·u``. ``ρ̂x ≠ 0``; its sign is the geometry's.
-- ``jacobian {min_abs_rho_m_per_rad, mapping=divide}``: the true ``ρx(q)`` from the
-  driver (a callable ``q_rad ↦ dx/dq``), floored at ``|ρ| ≥ min_abs_rho_m_per_rad``
+- ``jacobian {min_abs_rho, mapping=divide}``: the true ``ρx(q)`` from the
+  driver (a callable ``q_rad ↦ dx/dq``), floored at ``|ρ| ≥ min_abs_rho`` [m/rad]
   keeping its sign (``ρx = 0`` at the stroke ends would make ``u/ρx`` unbounded); the
   ``floored`` attribute says whether the floor was hit (TickFlag.COMP_FLOOR). A
   non-finite ``ρx(q)`` (no crank angle, ``q = NaN``) gives ``τ = 0`` and ``floored``.
@@ -67,7 +67,7 @@ def parse_compensator(sec: Section) -> CompensatorConfig:
         cfg = ConstantCompensatorConfig(rho, sec.choice("mapping", MAPPINGS, "divide"))
     elif kind == "jacobian":
         cfg = JacobianCompensatorConfig(
-            min_abs_rho_m_per_rad=sec.float("min_abs_rho_m_per_rad", gt=0.0),
+            min_abs_rho_m_per_rad=sec.float("min_abs_rho", gt=0.0),
             mapping=sec.choice("mapping", MAPPINGS, "divide"),
             file=sec.file,
             path=sec.path,

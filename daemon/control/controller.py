@@ -11,7 +11,7 @@ and :mod:`~daemon.control.pid`).
                      boundary_layer    (φ ≥ 0 [N·s], default 0 = pure sign)
                      compensate_gravity (default false: the paper's eq. 20)
                      b_error           (optional)
-    pid:             kp, ki, kd (≥ 0), filter_n_rad_s (N > 0), output_limit (> 0)
+    pid:             kp, ki, kd (≥ 0), n (filter N [rad/s] > 0), output_limit (> 0)
 
 Every controller built has ``reset()``, ``update(e_m, de_m_s, ddr_m_s2, dt_s) -> u``,
 ``s`` (0 unless sliding mode) and ``b_used`` (NaN for the PID, which has no b).
@@ -124,7 +124,7 @@ def _parse_pid(sec: Section) -> PidConfig:
         kp=sec.float("kp", ge=0.0),
         ki=sec.float("ki", ge=0.0),
         kd=sec.float("kd", ge=0.0),
-        filter_n_rad_s=sec.float("filter_n_rad_s", gt=0.0),
+        filter_n_rad_s=sec.float("n", gt=0.0),
         output_limit=sec.float("output_limit", gt=0.0),
     )
 
