@@ -5,6 +5,7 @@
  * future deadline) as daemon/loop/scheduler.py, with no work in the tick.
  *
  * usage: c_loop RATE_HZ DURATION_S PRIORITY CPU LOCK OUT
+ *        c_loop probe DURATION_S PRIORITY CPU
  *   PRIORITY  SCHED_FIFO priority, 0 = stay SCHED_OTHER
  *   CPU       CPU to pin to, -1 = any
  *   LOCK      1 = mlockall(MCL_CURRENT | MCL_FUTURE)
@@ -12,6 +13,12 @@
  *
  * Prints one JSON object: ticks, overruns, skipped, drift_ns (last tick's wake time
  * minus its grid time) and what the real-time set-up got ("ok" or the errno text).
+ *
+ * probe: the machine's own noise floor. Spin reading the clock (100 ms slices with
+ * 100 ms sleeps between, so RT throttling never cuts in) and count the gaps between
+ * consecutive reads: a gap is time this CPU was taken from a FIFO task that never
+ * sleeps — interrupts, or on a VM the host running something else on this vCPU. No
+ * loop on this CPU can wake more punctually than these gaps allow.
  *
  * Built by the bench: cc -O2 -Wall -o bench/build/c_loop bench/c_loop.c
  */
@@ -45,10 +52,52 @@ static const char *result(int rc)
     return rc == 0 ? "ok" : strerror(errno);
 }
 
+static int probe(double duration_s, int priority, int cpu)
+{
+    if (priority > 0) {
+        struct sched_param sp = {.sched_priority = priority};
+        sched_setscheduler(0, SCHED_FIFO, &sp);
+    }
+    if (cpu >= 0) {
+        cpu_set_t set;
+        CPU_ZERO(&set);
+        CPU_SET(cpu, &set);
+        sched_setaffinity(0, sizeof set, &set);
+    }
+    const int64_t slice_ns = 100000000LL;
+    int64_t spun_ns = 0, lost_ns = 0, over10us = 0, over100us = 0, over1ms = 0, max_gap = 0;
+    while (spun_ns < (int64_t)(duration_s * 1e9)) {
+        int64_t start = now_ns(), prev = start, t = start;
+        while (t - start < slice_ns) {
+            t = now_ns();
+            int64_t gap = t - prev;
+            if (gap > 10000) {
+                over10us++;
+                lost_ns += gap;
+                over100us += gap > 100000;
+                over1ms += gap > 1000000;
+            }
+            if (gap > max_gap)
+                max_gap = gap;
+            prev = t;
+        }
+        spun_ns += t - start;
+        sleep_until_ns(now_ns() + slice_ns);
+    }
+    printf("{\"spun_s\": %.3f, \"gaps_over_10us\": %lld, \"gaps_over_100us\": %lld, "
+           "\"gaps_over_1ms\": %lld, \"max_gap_us\": %.1f, \"lost_percent\": %.3f}\n",
+           spun_ns / 1e9, (long long)over10us, (long long)over100us, (long long)over1ms,
+           max_gap / 1e3, 100.0 * lost_ns / spun_ns);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
+    if (argc == 5 && strcmp(argv[1], "probe") == 0)
+        return probe(atof(argv[2]), atoi(argv[3]), atoi(argv[4]));
     if (argc != 7) {
-        fprintf(stderr, "usage: %s RATE_HZ DURATION_S PRIORITY CPU LOCK OUT\n", argv[0]);
+        fprintf(stderr, "usage: %s RATE_HZ DURATION_S PRIORITY CPU LOCK OUT\n"
+                        "       %s probe DURATION_S PRIORITY CPU\n", argv[0], argv[0]);
         return 2;
     }
     double rate_hz = atof(argv[1]);

@@ -20,8 +20,12 @@ Real-time rows run at SCHED_FIFO ``--priority`` on ``--cpu`` with mlockall; the
 Figures: wake latency = woke − deadline (for loops without a grid, the deadline is
 ``t_first + k·T``, so their latency grows with their drift); period error = |Δt − T|
 between consecutive wake-ups; drift = the last tick's wake time minus its grid time
-(``elapsed − N·T`` for loops without a grid). Results: bench/results/loop_timing.json
-and .md (the README quotes the .md). Never run it in the test suite: it measures time.
+(``elapsed − N·T`` for loops without a grid); trend = median latency of the last 10 %
+of ticks minus the first 10 % (systematic drift, robust to one late last tick). A
+``c_loop probe`` before and after measures the noise floor of the loop's CPU.
+
+Results: bench/results/loop_timing.json and .md (the README quotes the .md). Never run
+it in the test suite: it measures time.
 
     .venv/bin/python bench/loop_timing.py --quick
 """
@@ -198,13 +202,34 @@ def build_c_loop() -> Path | str:
     return binary if out.returncode == 0 else f"cc failed: {out.stderr.strip()[:300]}"
 
 
+def probe_noise(binary: Path | str | None, duration: float, args) -> dict | None:
+    """The machine's noise floor on the loop's CPU (``c_loop probe``), or None."""
+    if not isinstance(binary, Path):
+        return None
+    out = subprocess.run([str(binary), "probe", str(duration), str(args.priority),
+                          str(args.cpu)], capture_output=True, text=True,
+                         timeout=duration * 3 + 30)
+    return json.loads(out.stdout) if out.returncode == 0 else None
+
+
 def _rt_args(rt: bool, args) -> tuple[int | None, int | None, bool]:
     return (args.priority, args.cpu, True) if rt else (None, None, False)
 
 
+def drift_trend_us(latency_ns: np.ndarray) -> float | None:
+    """Median wake latency of the last 10 % of ticks minus that of the first 10 %: a
+    drifting loop's latency grows steadily, a grid's does not. Unlike the last tick's
+    latency, one late wake-up cannot make it look like drift."""
+    n = latency_ns.size // 10
+    if n == 0:
+        return None
+    return float(np.median(latency_ns[-n:]) - np.median(latency_ns[:n])) / 1e3
+
+
 def _figures(latency_ns: np.ndarray, compute_ns: np.ndarray | None, stamps_ns: np.ndarray | None,
              period_ns: int) -> dict:
-    out = {"wake_latency_us": percentiles_us(latency_ns)}
+    out = {"wake_latency_us": percentiles_us(latency_ns),
+           "drift_trend_us": drift_trend_us(latency_ns)}
     out["compute_us"] = percentiles_us(compute_ns) if compute_ns is not None and compute_ns.size \
         else None
     if stamps_ns is not None and stamps_ns.size > 1:
@@ -256,10 +281,10 @@ def run_py(case: str, rate: int, duration: float, rt: bool, args, tmp: Path) -> 
     return row
 
 
-def sliderctl_unavailable() -> str | None:
+def sliderctl_unavailable(base_config: Path) -> str | None:
     """Why the full-daemon rows cannot run yet, or None."""
-    if not BASE_CONFIG.exists():
-        return f"{BASE_CONFIG.relative_to(REPO)} does not exist yet"
+    if not base_config.exists():
+        return f"{base_config} does not exist yet"
     try:
         import drivers
 
@@ -274,7 +299,7 @@ def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict
     import yaml
 
     prio, cpu, lock = _rt_args(rt, args)
-    raw = yaml.safe_load(BASE_CONFIG.read_text())
+    raw = yaml.safe_load(args.base_config.read_text())
     raw["loop"] = {"rate_hz": rate, "realtime": True,
                    "spin_us": args.spin_us or default_spin_us(rate), "priority": prio,
                    "cpu": cpu, "lock_memory": lock, "require_realtime": False,
@@ -298,12 +323,14 @@ def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict
            "wake_latency_us": summary.get("wake_latency_us"),
            "compute_us": summary.get("compute_us"),
            "dropped_log_records": summary.get("dropped_log_records"),
-           "exit_code": summary.get("exit_code"), "realtime": summary.get("realtime")}
+           "exit_code": summary.get("exit_code"), "exit_reason": summary.get("exit_reason"),
+           "realtime": summary.get("realtime")}
     try:  # drift and period error from the log's own tick records
         from daemon.log.reader import read_log
 
         ticks = read_log(log_path, topics_only_ticks=True).ticks
         row["drift_us"] = float(ticks["wake_latency_ns"][-1]) / 1e3
+        row["drift_trend_us"] = drift_trend_us(ticks["wake_latency_ns"])
     except Exception as exc:  # the summary alone is still worth reporting
         row["drift_us"] = None
         row["log_note"] = f"log not read: {type(exc).__name__}: {exc}"
@@ -335,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--spin-us", type=int, default=0, help="spin tail (0: per-rate default)")
     p.add_argument("--no-normal-user", action="store_true", help="skip the SCHED_OTHER rows")
     p.add_argument("--out-dir", type=Path, default=RESULTS)
+    p.add_argument("--base-config", type=Path, default=BASE_CONFIG,
+                   help="experiment the sliderctl rows run (its loop and log.dir replaced)")
     # child mode (internal)
     p.add_argument("--child", choices=sorted(CHILDREN), help=argparse.SUPPRESS)
     p.add_argument("--rate", type=int, help=argparse.SUPPRESS)
@@ -353,8 +382,11 @@ def main(argv: list[str] | None = None) -> int:
     unknown = set(cases) - set(CASES)
     if unknown:
         p.error(f"unknown case(s): {', '.join(sorted(unknown))}")
-    binary = build_c_loop() if "c_abstime" in cases else None
-    why_not_sliderctl = sliderctl_unavailable() if "sliderctl" in cases else None
+    binary = build_c_loop()
+    probe_s = 1.0 if duration < 10 else 3.0
+    noise = {"before": probe_noise(binary, probe_s, args)}
+    why_not_sliderctl = sliderctl_unavailable(args.base_config) if "sliderctl" in cases \
+        else None
     rows = []
     with tempfile.TemporaryDirectory(prefix="loop_timing_") as tmp_name:
         tmp = Path(tmp_name)
@@ -380,9 +412,10 @@ def main(argv: list[str] | None = None) -> int:
                         row.update(run_py(case, rate, duration, rt, args, tmp))
                     print(format_row(row), flush=True)
                     rows.append(row)
+    noise["after"] = probe_noise(binary, probe_s, args)
     result = {"mode": "quick" if args.quick and not args.duration else "full",
-              "duration_s_per_case": duration, "environment": environment(), "rows": rows,
-              "targets": check_targets(rows)}
+              "duration_s_per_case": duration, "environment": environment(),
+              "noise_floor": noise, "rows": rows, "targets": check_targets(rows)}
     args.out_dir.mkdir(parents=True, exist_ok=True)
     (args.out_dir / "loop_timing.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out_dir / "loop_timing.md").write_text(format_markdown(result))
@@ -408,9 +441,18 @@ def _drift(row: dict) -> str:
     return text
 
 
-def _refused(row: dict) -> str:
-    refused = [s["name"] for s in row.get("realtime") or [] if not s.get("ok", True)]
-    return ", ".join(refused)
+def _trend(row: dict) -> str:
+    t = row.get("drift_trend_us")
+    return "–" if t is None else f"{t:,.1f}"
+
+
+def _note(row: dict) -> str:
+    notes = [s["name"] + " refused" for s in row.get("realtime") or [] if not s.get("ok", True)]
+    if row.get("exit_code"):
+        notes.append(f"exit {row['exit_code']} ({row.get('exit_reason')})")
+    if row.get("dropped_log_records"):
+        notes.append(f"{row['dropped_log_records']} log records dropped")
+    return "; ".join(notes)
 
 
 def format_row(row: dict) -> str:
@@ -420,7 +462,9 @@ def format_row(row: dict) -> str:
     w, c = row.get("wake_latency_us"), row.get("compute_us")
     return (f"{head} wake p50 {_p(w, 'p50')} p99 {_p(w, 'p99')} p99.9 {_p(w, 'p999')} "
             f"max {_p(w, 'max')} µs | compute p99 {_p(c, 'p99')} µs | overruns "
-            f"{row.get('overruns', '–')} | drift {_drift(row)}")
+            f"{row.get('overruns', '–')} | drift {_drift(row)}"
+            + (f" | exit {row['exit_code']}: {row.get('exit_reason')}"
+               if row.get("exit_code") else ""))
 
 
 def check_targets(rows: list[dict]) -> list[dict]:
@@ -455,12 +499,28 @@ def check_targets(rows: list[dict]) -> list[dict]:
                         "value": str(loop.get("overruns")),
                         "met": loop.get("overruns") == 0})
         normal = find(name, rate, False)
-        if normal is not None and normal.get("drift_us") is not None:
+        if normal is not None and normal.get("drift_trend_us") is not None:
             out.append({"target": f"{rate // 1000} kHz normal user: {name} keeps its grid "
-                        "(drift < one period)",
-                        "value": _drift(normal),
-                        "met": abs(normal["drift_us"]) < 1e6 / rate})
+                        "(latency trend, last 10 % − first 10 % of ticks, < one period)",
+                        "value": f"{normal['drift_trend_us']:.1f} µs",
+                        "met": abs(normal["drift_trend_us"]) < 1e6 / rate})
     return out
+
+
+def _noise_text(noise: dict) -> str:
+    parts = []
+    for when in ("before", "after"):
+        n = noise.get(when)
+        if n:
+            parts.append(f"{when} the runs it lost {n['lost_percent']:.2f} % of the time in "
+                         f"{n['gaps_over_10us']} gaps > 10 µs ({n['gaps_over_100us']} > 100 µs, "
+                         f"{n['gaps_over_1ms']} > 1 ms, longest {n['max_gap_us']:,.0f} µs)")
+    if not parts:
+        return "Noise floor: not measured (no C compiler)."
+    return ("Noise floor of the loop's CPU (`c_loop probe`: a SCHED_FIFO C thread spinning on "
+            "the clock, so every gap is time the CPU was taken from it — interrupts, or on "
+            "a VM the host): " + "; ".join(parts) + ". No loop on that CPU can wake more "
+            "punctually than this allows.")
 
 
 def format_markdown(result: dict) -> str:
@@ -474,18 +534,23 @@ def format_markdown(result: dict) -> str:
         f"average at start {', '.join(f'{x:.2f}' for x in env['load_avg_at_start'])}. "
         "A shared machine: read medians and ratios, not single maxima.",
         "",
+        _noise_text(result.get("noise_floor") or {}),
+        "",
         "Wake latency = woke − deadline; for `py_naive` and `osl_srt` (no grid) the "
         "deadline is `t_first + k·T`, so their latency is mostly their drift. Drift = last "
-        "tick's wake time − its grid time (`elapsed − N·T` without a grid).",
+        "tick's wake time − its grid time (`elapsed − N·T` without a grid); trend = median "
+        "wake latency of the last 10 % of ticks − that of the first 10 % (drift that one "
+        "late last tick cannot fake). `compute` is the tick's work: the synthetic tick for "
+        "the bare Python loops, read → write for sliderctl, nothing for C.",
         "",
         "| rate | loop | scheduling | spin µs | wake p50 | p99 | p99.9 | max µs | "
-        "compute p50 | p99 µs | overruns | drift | refused |",
-        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|",
+        "compute p50 | p99 µs | overruns | drift | trend µs | refused / note |",
+        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---|",
     ]
     for r in result["rows"]:
         if "error" in r:
             lines.append(f"| {r['rate_hz']} | {r['case']} | {r['sched']} | | n/a: "
-                         f"{r['error']} | | | | | | | | |")
+                         f"{r['error']} | | | | | | | | | |")
             continue
         w, c = r.get("wake_latency_us"), r.get("compute_us")
         spin = "" if r.get("spin_us") is None else str(r["spin_us"])
@@ -493,7 +558,7 @@ def format_markdown(result: dict) -> str:
         lines.append(
             f"| {r['rate_hz']} | {r['case']} | {r['sched']} | {spin} | {_p(w, 'p50')} | "
             f"{_p(w, 'p99')} | {_p(w, 'p999')} | {_p(w, 'max')} | {_p(c, 'p50')} | "
-            f"{_p(c, 'p99')} | {over} | {_drift(r)} | {_refused(r)} |")
+            f"{_p(c, 'p99')} | {over} | {_drift(r)} | {_trend(r)} | {_note(r)} |")
     period_rows = [r for r in result["rows"] if r.get("period_error_us")]
     if period_rows:
         lines += ["", "Period error |Δt − T| of the loops without a grid:", "",

@@ -309,7 +309,7 @@ def _check_summary(summary, chunks, message_indexes, attachments, metadata, chan
                 bad(f"statistics per channel {per_channel}, found {dict(total_messages)}")
         elif op == 0x0E:
             _check_group(b, summary, bad)
-    if chunks and indexed_chunks != set(chunks):
+    if indexed_chunks and indexed_chunks != set(chunks):  # indexes are optional, all or none
         bad(f"{len(set(chunks) - indexed_chunks)} chunks have no chunk index")
 
 
