@@ -281,10 +281,38 @@ def run_py(case: str, rate: int, duration: float, rt: bool, args, tmp: Path) -> 
     return row
 
 
-def sliderctl_unavailable(base_config: Path) -> str | None:
-    """Why the full-daemon rows cannot run yet, or None."""
-    if not base_config.exists():
-        return f"{base_config} does not exist yet"
+#: used while config/whitworth_pp.yaml does not exist: the loopback rig's linear slider
+#: (m = 1 kg, ÿ = volts) under the paper's pole placement (ωn² = 400, ξ = 1)
+FALLBACK_EXPERIMENT: dict = {
+    "experiment": {"name": "bench_loopback_pp", "duration_s": 30.0},
+    "loop": {"rate_hz": 1000, "realtime": True},
+    "slider": {"mass_kg": 1.0, "gravity": False},
+    "trajectory": {"type": "sine", "offset_m": 0.0, "amplitude_m": 0.01,
+                   "frequency_hz": 1.0, "blend_s": 0.2},
+    "estimator": {"type": "finite_difference"},
+    "controller": {"type": "pole_placement", "wn2": 400.0, "zeta": 1.0},
+    "compensator": {"type": "constant", "rho_hat_m_per_rad": 1.0},
+    "actuator": {"newton_metres_per_volt": 1.0, "max_volts": 10.0},
+    "driver": {"type": "loopback", "mechanism": "linear", "linear": {"a": 0.0, "b": 1.0}},
+    "safety": {"x_min_m": -0.1, "x_max_m": 0.1, "max_following_error_m": 0.02,
+               "max_velocity_m_s": 1.0},
+    "log": {"dir": "."},
+}
+
+
+def base_experiment(path: Path) -> tuple[dict, str]:
+    """The experiment the sliderctl rows run, and a name for the report."""
+    import yaml
+
+    if path.exists():
+        return yaml.safe_load(path.read_text()), str(path.relative_to(REPO)
+                                                     if path.is_relative_to(REPO) else path)
+    return FALLBACK_EXPERIMENT, f"the bench's built-in loopback PP experiment ({path.name} " \
+        "does not exist yet)"
+
+
+def sliderctl_unavailable() -> str | None:
+    """Why the full-daemon rows cannot run, or None."""
     try:
         import drivers
 
@@ -296,10 +324,12 @@ def sliderctl_unavailable(base_config: Path) -> str | None:
 
 
 def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict:
+    import copy
+
     import yaml
 
     prio, cpu, lock = _rt_args(rt, args)
-    raw = yaml.safe_load(args.base_config.read_text())
+    raw = copy.deepcopy(base_experiment(args.base_config)[0])
     raw["loop"] = {"rate_hz": rate, "realtime": True,
                    "spin_us": args.spin_us or default_spin_us(rate), "priority": prio,
                    "cpu": cpu, "lock_memory": lock, "require_realtime": False,
@@ -385,8 +415,7 @@ def main(argv: list[str] | None = None) -> int:
     binary = build_c_loop()
     probe_s = 1.0 if duration < 10 else 3.0
     noise = {"before": probe_noise(binary, probe_s, args)}
-    why_not_sliderctl = sliderctl_unavailable(args.base_config) if "sliderctl" in cases \
-        else None
+    why_not_sliderctl = sliderctl_unavailable() if "sliderctl" in cases else None
     rows = []
     with tempfile.TemporaryDirectory(prefix="loop_timing_") as tmp_name:
         tmp = Path(tmp_name)
@@ -415,7 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     noise["after"] = probe_noise(binary, probe_s, args)
     result = {"mode": "quick" if args.quick and not args.duration else "full",
               "duration_s_per_case": duration, "environment": environment(),
-              "noise_floor": noise, "rows": rows, "targets": check_targets(rows)}
+              "noise_floor": noise, "sliderctl_experiment": base_experiment(args.base_config)[1],
+              "rows": rows, "targets": check_targets(rows)}
     args.out_dir.mkdir(parents=True, exist_ok=True)
     (args.out_dir / "loop_timing.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out_dir / "loop_timing.md").write_text(format_markdown(result))
@@ -535,6 +565,9 @@ def format_markdown(result: dict) -> str:
         "A shared machine: read medians and ratios, not single maxima.",
         "",
         _noise_text(result.get("noise_floor") or {}),
+        "",
+        f"The `sliderctl` rows run `sliderctl run --json` on {result['sliderctl_experiment']}, "
+        "with logging on; its `loop` section is the row's.",
         "",
         "Wake latency = woke − deadline; for `py_naive` and `osl_srt` (no grid) the "
         "deadline is `t_first + k·T`, so their latency is mostly their drift. Drift = last "
