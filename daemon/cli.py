@@ -21,7 +21,7 @@ from pathlib import Path
 
 from daemon import __version__
 from daemon.summary import EXIT_DRIVER, EXIT_USAGE, format_summary
-from drivers.errors import ConfigError, DriverError
+from drivers.errors import ConfigError, DriverError, SliderctlError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -94,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     except DriverError as exc:
         print(f"sliderctl: driver error: {exc}", file=sys.stderr)
         return EXIT_DRIVER
+    except SliderctlError as exc:  # e.g. the logger could not start: nothing was driven
+        print(f"sliderctl: {exc}", file=sys.stderr)
+        return EXIT_DRIVER
     except KeyboardInterrupt:
         print("sliderctl: interrupted", file=sys.stderr)
         return 130
@@ -117,6 +120,9 @@ def _run(args: argparse.Namespace) -> int:
         if not parent.is_dir():
             raise ConfigError(Path(args.config).name, "--log",
                               "must be in an existing directory", str(log_path))
+        if log_path.exists():
+            raise ConfigError(Path(args.config).name, "--log",
+                              "must not exist (a log is never overwritten)", str(log_path))
     result = run_experiment(exp, log_path=log_path, status=False if args.no_status else None)
     if args.json:
         print(json.dumps(_json_safe(result.summary)))

@@ -213,7 +213,7 @@ def _parse_experiment_section(sec: Section) -> ExperimentSection:
 def _parse_loop(sec: Section) -> LoopConfig:
     rate_hz = sec.float("rate_hz", gt=0.0, le=100_000.0)
     period_ns = 1e9 / rate_hz
-    if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
+    if abs(period_ns - round(period_ns)) > 1e-3:
         raise sec.error("rate_hz", "must give a whole number of nanoseconds per tick", rate_hz)
     priority = sec.int("priority", None, ge=1, le=99)
     cpu = sec.int("cpu", None, ge=0)

@@ -96,7 +96,7 @@ def test_following_error_fault_with_hold_policy(experiment_file):
     stopping = (ticks["flags"] & TickFlag.STOPPING) != 0
     assert stopping.any()
     # the following error trips again during the hold: that one stops with zero at once
-    assert ticks["flags"][-1] & TickFlag.SAFE_OUTPUT
+    assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT
 
 
 def test_hold_vs_zero_on_completion(experiment_file):
@@ -124,9 +124,12 @@ def test_overruns_are_skipped_counted_and_fault(experiment_file):
         "experiment": {"duration_s": 0.5},
     })
     s = result.summary
-    assert result.exit_code == 3 and s["faults"][0]["code"] == "overruns"
-    assert s["overruns"] == 6
+    assert result.exit_code == 3 and s["faults"][-1]["code"] == "overruns"
+    assert s["faults"][-1]["text"].startswith("6 consecutive overruns")
+    # the machine may add an overrun of its own before the injected ones: at least 6
+    assert s["overruns"] >= 6
     ticks = _ticks(result)
+    assert np.all(ticks["flags"][-6:] & TickFlag.OVERRUN)
     gaps = np.diff(ticks["k"])
     assert gaps.max() >= 3                         # skipped, not bursted
     assert s["skipped_ticks"] == int(np.sum(gaps - 1))

@@ -77,7 +77,7 @@ def test_signal_stops_cleanly(experiment_file, tmp_path, sig, code, policy):
     assert ticks.size == summary["ticks"]
     assert np.array_equal(ticks["k"], np.arange(ticks.size)) or summary["skipped_ticks"] > 0
     # the last tick written is the safe output
-    assert ticks["flags"][-1] & TickFlag.SAFE_OUTPUT and ticks["volts"][-1] == 0.0
+    assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT and ticks["volts"][-1] == 0.0
     if policy == "hold":
         assert np.any(ticks["flags"] & TickFlag.STOPPING)
     assert any(ev["code"] == "signal" for ev in contents.events)

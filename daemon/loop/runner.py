@@ -90,8 +90,16 @@ class _Stop:
 
 
 def default_log_path(exp: Experiment) -> Path:
+    """``log.dir/NAME-YYYYmmdd-HHMMSS-PID.mcap``; ``-2``, ``-3``... when runs of one
+    process start within the same second (a log is never overwritten)."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime())
-    return exp.log.dir / f"{exp.experiment.name}-{stamp}-{os.getpid()}.mcap"
+    base = f"{exp.experiment.name}-{stamp}-{os.getpid()}"
+    path = exp.log.dir / f"{base}.mcap"
+    n = 1
+    while path.exists():
+        n += 1
+        path = exp.log.dir / f"{base}-{n}.mcap"
+    return path
 
 
 def run_experiment(exp: Experiment, *, log_path: Path | None = None,
