@@ -121,8 +121,9 @@ def check_mcap(path: str | Path) -> CheckReport:
                 b.take("H")
                 channels[cid] = b.string()
             elif op == 0x06:
-                last_chunk = _check_chunk(b, offset, len(body), channels, schemas, report)
-                chunks[offset] = last_chunk
+                last_chunk = chunks[offset] = {"damaged": True}  # until it checks out
+                last_chunk = chunks[offset] = _check_chunk(b, offset, len(body), channels,
+                                                           schemas, report)
                 for cid, n in last_chunk["counts"].items():
                     total_messages[cid] += n
             elif op == 0x07:
@@ -130,7 +131,7 @@ def check_mcap(path: str | Path) -> CheckReport:
                 entries = _index_entries(b)
                 message_indexes[offset] = cid
                 _check_message_index(cid, entries, last_chunk, offset, bad)
-                if last_chunk is not None:
+                if last_chunk is not None and not last_chunk.get("damaged"):
                     last_chunk["index_bytes"] += 9 + len(body)
                     last_chunk["indexes"][cid] = offset
             elif op == 0x09:
@@ -157,9 +158,12 @@ def check_mcap(path: str | Path) -> CheckReport:
             if 0 <= data_end < offset and op not in _SUMMARY_OPS:
                 bad(f"{name} record in the summary section at byte {offset}")
         except (ValueError, struct.error, UnicodeDecodeError, zstandard.ZstdError) as exc:
-            bad(f"{name} record at byte {offset} is malformed: {exc}")
+            bad(f"{name} record at byte {offset} is damaged: {exc}")
     if footer_at < 0:
         report.stopped = f"no footer: the records end at byte {pos} of {end}"
+        if data.endswith(MAGIC) and end >= 45 and data[end - 37] == 0x02:
+            bad(f"the records stop at byte {pos}, but the file ends with a footer at byte "
+                f"{end - 37}: damaged record framing")
         return report
     first_summary = _first_summary_record(data, data_end, footer_at)
     _check_footer(data, footer_at, first_summary, bad)
@@ -232,6 +236,8 @@ def _check_message_index(cid: int, entries: list[tuple[int, int]], chunk: dict |
     if chunk is None:
         bad(f"message index at byte {offset} follows no chunk")
         return
+    if chunk.get("damaged"):
+        return  # the chunk's own problem is reported; its indexes cannot be checked
     for log_time, at in entries:
         if chunk["messages"].get(at) != (cid, log_time):
             bad(f"message index at byte {offset}: entry ({log_time}, {at}) is not a "
@@ -278,6 +284,8 @@ def _check_summary(summary, chunks, message_indexes, attachments, metadata, chan
             if chunk is None:
                 bad(f"chunk index at byte {offset} points at byte {at}: no chunk there")
                 continue
+            if chunk.get("damaged"):
+                continue
             facts = (start, end, length, compression, compressed, size, index_length)
             want = (chunk["start"], chunk["end"], chunk["length"], chunk["compression"],
                     chunk["compressed"], chunk["size"], chunk["index_bytes"])
@@ -295,7 +303,7 @@ def _check_summary(summary, chunks, message_indexes, attachments, metadata, chan
             at, _length = b.take("Q"), b.take("Q")
             if metadata.get(at) != b.string():
                 bad(f"metadata index at byte {offset} does not match byte {at}")
-        elif op == 0x0B:
+        elif op == 0x0B and not any(c.get("damaged") for c in chunks.values()):
             counts = (b.take("Q"), b.take("H"), b.take("I"), b.take("I"), b.take("I"),
                       b.take("I"))
             b.take("Q"), b.take("Q")
