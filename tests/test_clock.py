@@ -35,8 +35,8 @@ def test_now_is_clock_monotonic() -> None:
 def test_asks_the_kernel_for_an_absolute_monotonic_deadline() -> None:
     clock = MonotonicClock()
     fake = _RecordingNanosleep()
-    clock._nanosleep = fake
-    deadline = 123_456_789_012_345
+    clock._nanosleep = fake  # returns at once: no real sleep happens
+    deadline = clock.now_ns() + 3_600 * 10**9
     clock.sleep_until_ns(deadline)
     assert fake.calls == [(time.CLOCK_MONOTONIC, 1, deadline)]  # TIMER_ABSTIME = 1
 
@@ -46,7 +46,7 @@ def test_spin_tail_sleeps_to_deadline_minus_spin_then_busy_waits() -> None:
     clock = MonotonicClock(spin_ns=spin_ns)
     fake = _RecordingNanosleep()
     clock._nanosleep = fake  # returns at once: the whole wait is then the spin
-    deadline = time.monotonic_ns() + 2_000_000
+    deadline = time.monotonic_ns() + 5_000_000
     clock.sleep_until_ns(deadline)
     assert time.monotonic_ns() >= deadline
     assert fake.calls == [(time.CLOCK_MONOTONIC, 1, deadline - spin_ns)]
@@ -62,22 +62,24 @@ def test_real_sleeps_never_return_before_their_deadline(spin_ns: int) -> None:
         assert clock.now_ns() >= deadline
 
 
-def test_a_past_deadline_returns_without_sleeping() -> None:
-    clock = MonotonicClock(spin_ns=100_000)
+@pytest.mark.parametrize("spin_ns", [0, 100_000])
+def test_a_past_deadline_returns_without_a_syscall(spin_ns: int) -> None:
+    clock = MonotonicClock(spin_ns=spin_ns)
     fake = _RecordingNanosleep()
     clock._nanosleep = fake
     past = clock.now_ns() - 10_000_000
     clock.sleep_until_ns(past)
     assert clock.now_ns() >= past
-    assert fake.calls[0][2] == past - 100_000  # the kernel returns at once for the past
+    assert fake.calls == []
 
 
 def test_eintr_resumes_to_the_same_absolute_deadline() -> None:
     clock = MonotonicClock()
     fake = _RecordingNanosleep(results=[errno.EINTR, errno.EINTR, 0])
     clock._nanosleep = fake
-    clock.sleep_until_ns(5_000_000_000)
-    assert [c[2] for c in fake.calls] == [5_000_000_000] * 3
+    deadline = clock.now_ns() + 3_600 * 10**9
+    clock.sleep_until_ns(deadline)
+    assert [c[2] for c in fake.calls] == [deadline] * 3
     assert clock.interruptions == 2
 
 
@@ -85,7 +87,7 @@ def test_other_errors_raise() -> None:
     clock = MonotonicClock()
     clock._nanosleep = _RecordingNanosleep(results=[errno.EINVAL])
     with pytest.raises(OSError, match="clock_nanosleep"):
-        clock.sleep_until_ns(1_000)
+        clock.sleep_until_ns(clock.now_ns() + 10**9)
 
 
 def test_bad_spin_is_rejected() -> None:
