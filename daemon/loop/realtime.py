@@ -125,9 +125,9 @@ def _set_fifo(priority: int) -> RealtimeStep:
                    f"{os.sched_get_priority_max(os.SCHED_FIFO)}"
         return RealtimeStep("sched_fifo", requested, False,
                             f"{_errno_text(exc.errno or 0)}; {hint}")
+    policy = "SCHED_FIFO" if os.sched_getscheduler(0) == os.SCHED_FIFO else "not SCHED_FIFO?"
     return RealtimeStep("sched_fifo", requested, True,
-                        f"policy {os.sched_getscheduler(0)}, "
-                        f"priority {os.sched_getparam(0).sched_priority}")
+                        f"{policy}, priority {os.sched_getparam(0).sched_priority}")
 
 
 def _set_affinity(cpu: int) -> RealtimeStep:
