@@ -233,16 +233,18 @@ class _Walk:
     def _chunk_records(self, records: bytes) -> None:
         n, pos = len(records), 0
         view = memoryview(records)
+        try_bulk = True  # once per chunk: a mixed chunk must not cost a check per message
         while pos + 9 <= n:
             op = records[pos]
             (length,) = _U64.unpack_from(records, pos + 1)
             if pos + 9 + length > n:
                 raise LogReadError(self.path, "bad_chunk",
                                    f"a record overruns its chunk at byte {pos} of the chunk")
-            if (op == _OP_MESSAGE and self.tick_channel >= 0
-                    and int.from_bytes(records[pos + 9 : pos + 11], "little") == self.tick_channel
-                    and self._bulk_ticks(records, pos)):
-                return
+            if (try_bulk and op == _OP_MESSAGE and self.tick_channel >= 0
+                    and int.from_bytes(records[pos + 9 : pos + 11], "little") == self.tick_channel):
+                if self._bulk_ticks(records, pos):
+                    return
+                try_bulk = False
             self._record(op, view[pos + 9 : pos + 9 + length], in_chunk=True)
             pos += 9 + length
 
