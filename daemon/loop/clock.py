@@ -114,7 +114,7 @@ class MonotonicClock:
         wake_ns = deadline_ns - self.spin_ns
         now = time.monotonic_ns
         # A deadline already passed skips the syscall: the kernel would still arm a timer
-        # and reschedule (≈20 µs on a VM, measured here), a tick's worth at 10 kHz.
+        # and reschedule (≈20 µs on a VM, measured here): a fifth of a 10 kHz period.
         if wake_ns > now():
             ts = self._ts
             ts.tv_sec = wake_ns // _NS_PER_S
