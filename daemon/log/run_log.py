@@ -158,7 +158,7 @@ class RunLog:
         self._until_check -= 1
         if self._writer.push_tick(values):
             return True
-        if self._block_when_full and self._wait_for_space():
+        if self._block_when_full and not self._failure and self._wait_for_space():
             if self._writer.push_tick(values):
                 return True
         self._writer.count_tick_drop()
