@@ -14,6 +14,14 @@ from daemon.replay.compare import ROW_KEYS, compare_logs, format_table
 from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_log
 
 
+@pytest.fixture(autouse=True)
+def _keep_structlog_global(monkeypatch):
+    """main() configures structlog on the stderr it sees — this test's captured one,
+    closed after it — and later tests' loggers would write there: skip that set-up."""
+    monkeypatch.setattr("daemon.logsetup.configure", lambda **_: None)
+
+
+
 @pytest.fixture
 def logs(tmp_path):
     """Three logs with known, different errors: the synthetic run, its error ×3, and a

@@ -7,11 +7,20 @@ import math
 import sys
 
 import numpy as np
+import pytest
 
 from daemon.cli import main
 from daemon.log.record import TICK_DTYPE, TICK_FIELDS
 from daemon.replay.csv_export import BLOCK_ROWS, csv_header, read_csv, write_csv
 from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_log
+
+
+@pytest.fixture(autouse=True)
+def _keep_structlog_global(monkeypatch):
+    """main() configures structlog on the stderr it sees — this test's captured one,
+    closed after it — and later tests' loggers would write there: skip that set-up."""
+    monkeypatch.setattr("daemon.logsetup.configure", lambda **_: None)
+
 
 
 def _awkward_ticks() -> np.ndarray:

@@ -15,6 +15,14 @@ from daemon.replay.source import open_log
 from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_log
 
 
+@pytest.fixture(autouse=True)
+def _keep_structlog_global(monkeypatch):
+    """main() configures structlog on the stderr it sees — this test's captured one,
+    closed after it — and later tests' loggers would write there: skip that set-up."""
+    monkeypatch.setattr("daemon.logsetup.configure", lambda **_: None)
+
+
+
 def _png_size(path) -> tuple[int, int]:
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"

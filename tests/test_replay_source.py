@@ -27,6 +27,13 @@ from daemon.replay.synthetic import synthetic_metadata, synthetic_ticks, write_l
 N = 5000
 PER_CHUNK = 1000
 
+@pytest.fixture(autouse=True)
+def _keep_structlog_global(monkeypatch):
+    """main() configures structlog on the stderr it sees — this test's captured one,
+    closed after it — and later tests' loggers would write there: skip that set-up."""
+    monkeypatch.setattr("daemon.logsetup.configure", lambda **_: None)
+
+
 
 @pytest.fixture(scope="module")
 def ticks() -> np.ndarray:

@@ -20,6 +20,13 @@ from daemon.summary import RunFacts, summarize
 
 PERIOD_NS = 1_000_000
 
+@pytest.fixture(autouse=True)
+def _keep_structlog_global(monkeypatch):
+    """main() configures structlog on the stderr it sees — this test's captured one,
+    closed after it — and later tests' loggers would write there: skip that set-up."""
+    monkeypatch.setattr("daemon.logsetup.configure", lambda **_: None)
+
+
 
 def _facts(**changes) -> dict:
     facts = RunFacts(experiment="synthetic_sine", controller="pole_placement",

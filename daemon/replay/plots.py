@@ -103,9 +103,7 @@ def plot_log(log: ReplayLog, summary: dict, path: str | Path, *,
                    loc="left", fontweight="bold")
     max_volts = log.max_volts()
     if max_volts is not None:
-        for sign in (1.0, -1.0):
-            ax_v.axhline(sign * max_volts, color=_C_LIMIT, linestyle="--", linewidth=1.0,
-                         label=f"±max_volts = {max_volts:g} V" if sign > 0 else None)
+        _volts_limits(ax_v, max_volts, ticks["volts"], None if cf is None else cf["volts"])
     ax_v.legend(loc="upper right", fontsize=9)
     if cf is not None:
         ax_u.legend(loc="upper right", fontsize=9)
@@ -132,6 +130,23 @@ def plot_log(log: ReplayLog, summary: dict, path: str | Path, *,
     fig.suptitle(title, fontsize=12)
     fig.savefig(path)
     return fig
+
+
+def _volts_limits(ax, max_volts: float, *columns) -> None:
+    """±max_volts dashed. When the command stays far inside them (< 20 %), the axis
+    keeps the data's own scale (else the command is a flat line) and the legend says
+    the limits are off the scale."""
+    peak = max((float(np.nanmax(np.abs(c))) for c in columns if c is not None and len(c)),
+               default=0.0)
+    on_scale = peak >= 0.2 * max_volts
+    for sign in (1.0, -1.0):
+        ax.axhline(sign * max_volts, color=_C_LIMIT, linestyle="--", linewidth=1.0,
+                   label=(f"±max_volts = {max_volts:g} V" + ("" if on_scale else " (off scale)"))
+                   if sign > 0 else None)
+    if on_scale:
+        ax.set_ylim(-1.1 * max_volts, 1.1 * max_volts)
+    elif peak > 0:
+        ax.set_ylim(-1.2 * peak, 1.2 * peak)
 
 
 def _mm(v: float) -> str:
