@@ -1,0 +1,40 @@
+# The simulated inverted Whitworth rig for the paper's experiment (§VI): only the driver
+# section. Every number is explained in docs/mechanisms.md ("Shipped parameter sets");
+# the derivation is docs/mechanisms_design.py. Design model (eq. 33): b = 2222.22,
+# d = -9.81, constant compensator rho_hat = 0.1 m/rad (mapping divide), actuator
+# newton_metres_per_volt = 0.02 (= amplifier_gain_a_per_v x torque_constant_nm_per_a).
+# At mid-stroke the plant's gain from u to y'' is 2222.22 (rho_y/(rho_hat*M)) and the
+# weight it must hold is V' = g/(b*rho_hat) = 0.04415 N*m, so those gains mean what
+# they meant in the paper.
+driver:
+  type: loopback
+  mechanism: inverted_whitworth
+  substep_s: 0.0005
+  geometry:
+    r1_m: 0.025                # O4 -> O2 (horizontal)
+    r2_m: 0.05                 # crank
+    r4_m: 0.0762               # O4 -> B: with h_m, rho_y = 0.1000 m/rad at mid-stroke
+    r5_m: 0.25                 # coupler
+    h_m: -0.1563               # the slider's vertical line, left of O4: d(rho_y)/dq = 0 there
+    y_offset_m: -0.4012        # stroke -0.3252 ... -0.1149 m, centred on -0.22
+  links:
+    gravity_m_s2: 9.81
+    crank: {mass_kg: 0.03, com_m: -0.0074, inertia_kg_m2: 8.0e-6}  # com tunes V'(q_mid)
+    block: {mass_kg: 0.003, inertia_kg_m2: 5.0e-8}
+    slotted_link: {mass_kg: 0.008, com_m: 0.04, inertia_kg_m2: 6.7e-6}
+    coupler: {mass_kg: 0.01, com_m: 0.125, inertia_kg_m2: 5.2e-5}
+    slider: {mass_kg: 0.0366}  # tunes M(q_mid) = 4.5e-4 kg*m^2
+  friction:                    # "the prototype presents friction" (paper §VI)
+    slider_viscous_n_s_per_m: 0.1
+    slider_coulomb_n: 0.02
+    crank_viscous_nm_s_per_rad: 1.0e-4
+    crank_coulomb_nm: 2.0e-4
+  motor:
+    amplifier_gain_a_per_v: 0.1
+    torque_constant_nm_per_a: 0.2   # 0.02 N*m/V: the weight is held at ~2.2 V
+  dac: {quantise: true, counts_per_volt: 819.1, max_count: 8191}
+  encoder:
+    counts_per_m: 47244.09
+    crank_counts_per_rev: 4096
+  initial:
+    x_m: -0.22                 # y(0) of eq. 30, on the rising arc (rho_y > 0)
