@@ -234,6 +234,21 @@ def test_block_when_full_gives_up_once_the_logger_is_gone(tmp_path):
     assert stats.ticks_dropped == 84 and stats.logger_failed
 
 
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_the_logger_moves_off_the_cpu_the_loop_pins_itself_to(tmp_path):
+    cpus = sorted(os.sched_getaffinity(0))
+    log = _start(tmp_path / "affinity.mcap")
+    try:
+        os.sched_setaffinity(0, {cpus[-1]})  # what apply_realtime does after start()
+        _until(lambda: os.sched_getaffinity(log.logger_pid) == set(cpus[:-1]),
+               "the logger to leave the loop's CPU")
+    finally:
+        os.sched_setaffinity(0, cpus)
+    _until(lambda: os.sched_getaffinity(log.logger_pid) == set(cpus),
+           "the logger to come back when the loop unpins")
+    assert not log.close().logger_failed
+
+
 def test_close_kills_a_logger_that_does_not_finish(tmp_path):
     log = _start(tmp_path / "stuck.mcap")
     log.push_tick(_tick(0))

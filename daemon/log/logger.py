@@ -8,8 +8,10 @@ lines: the spec at start, and the end-of-run metadata at close (merged into the
 - ignores SIGINT and SIGTERM (set in :mod:`daemon.log.logger_main`: systemd signals
   the whole cgroup on stop, and the loop decides when the run ends), and drops any
   real-time policy it inherited;
-- polls the rings every ``poll_s`` (5 ms by default) and writes what it finds in
+- polls the rings every ``poll_s`` (10 ms by default) and writes what it finds in
   batches; every ``flush_s`` it closes the open chunk and fsyncs (bounded loss);
+- keeps off the CPUs the loop pins itself to (:class:`AvoidLoopCpus`): the loop sets
+  its affinity after the logger started, so the logger inherited the wider one;
 - finishes — drains everything left, writes the summary and footer — when the loop
   sets the stop word or when the loop's process is gone (its parent pid changed), so
   a SIGKILLed loop still leaves a complete, indexed file;
@@ -37,6 +39,8 @@ from daemon.log.status import StatusLine
 
 #: ticks per drain; bounds the memory of one batch (≈ 1.2 MB)
 MAX_BATCH = 8192
+#: how often the logger checks the loop's CPU affinity
+HOUSEKEEPING_S = 0.1
 #: how long to wait for the loop's end-of-run metadata once told to stop
 END_METADATA_TIMEOUT_S = 5.0
 
@@ -54,7 +58,7 @@ class LoggerSpec:
     period_ns: int
     flush_s: float
     parent_pid: int
-    poll_s: float = 0.005
+    poll_s: float = 0.01
     status_interval_s: float = 0.0   # 0: no status line
     status_tty: bool = False
 
@@ -88,6 +92,7 @@ class LoggerCore:
         parent_alive: Callable[[], bool],
         end_metadata: Callable[[], dict[str, str]] = dict,
         status: StatusLine | None = None,
+        housekeeping: Callable[[], None] = lambda: None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
@@ -98,6 +103,7 @@ class LoggerCore:
         self._parent_alive = parent_alive
         self._end_metadata = end_metadata
         self._status = status
+        self._housekeeping = housekeeping
         self._clock = clock
         self._sleep = sleep
         self._drops_reported = 0
@@ -105,7 +111,8 @@ class LoggerCore:
     def run(self) -> int:
         """Returns the process exit status: 0 finished, 1 failed (reason in the ring)."""
         try:
-            next_flush = self._clock() + self._flush_s
+            next_chores = self._clock()
+            next_flush = next_chores + self._flush_s
             while True:
                 # Read the end condition *before* draining: whatever the loop pushed
                 # before it set stop (or died) is then visible to this drain.
@@ -117,6 +124,9 @@ class LoggerCore:
                 if now >= next_flush:
                     self._flush()
                     next_flush = now + self._flush_s
+                if now >= next_chores:
+                    self._housekeeping()
+                    next_chores = now + HOUSEKEEPING_S
                 if ended:
                     while self._drain_once():
                         pass
@@ -226,6 +236,30 @@ class LoopPipe:
         return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in value.items()}
 
 
+class AvoidLoopCpus:
+    """Move the logger to the CPUs the loop does not use, whenever the loop's affinity
+    changes (on a 2-CPU rig with the loop on CPU 1: the logger runs on CPU 0). With no
+    CPU left over, the logger keeps the affinity it started with."""
+
+    def __init__(self, loop_pid: int) -> None:
+        self._loop_pid = loop_pid
+        self._allowed = frozenset(os.sched_getaffinity(0))
+        self._seen: frozenset[int] = frozenset()
+
+    def __call__(self) -> None:
+        try:
+            loop_cpus = frozenset(os.sched_getaffinity(self._loop_pid))
+        except OSError:
+            return  # the loop is gone; the core notices that itself
+        if loop_cpus == self._seen:
+            return
+        self._seen = loop_cpus
+        try:
+            os.sched_setaffinity(0, (self._allowed - loop_cpus) or self._allowed)
+        except OSError:
+            pass
+
+
 def drop_realtime() -> None:
     """The logger must never compete with the loop at real-time priority."""
     try:
@@ -274,7 +308,8 @@ def serve(spec: LoggerSpec, pipe: LoopPipe) -> int:
         core = LoggerCore(reader, writer, flush_s=spec.flush_s, poll_s=spec.poll_s,
                           parent_alive=parent_alive,
                           end_metadata=lambda: pipe.end_metadata(parent_alive),
-                          status=status if status.enabled else None)
+                          status=status if status.enabled else None,
+                          housekeeping=AvoidLoopCpus(parent))
         return core.run()
     except Exception as exc:  # a bug: keep the file readable and say so in the ring
         traceback.print_exc()
