@@ -76,11 +76,8 @@ class Dac:
             volts = -limit
         if not self.quantise:
             return volts
+        # |volts| ≤ max_count/counts_per_volt, so the setpoint is within ±max_count
         setpoint = round(volts * self.counts_per_volt)
-        if setpoint > self.max_count:
-            setpoint = self.max_count
-        elif setpoint < -self.max_count:
-            setpoint = -self.max_count
         self.setpoint = setpoint
         return setpoint / self.counts_per_volt
 
