@@ -232,7 +232,6 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
     tuples, prints, or raises expected errors."""
     loop_cfg = exp.loop
     period_ns = loop_cfg.period_ns
-    period_s = period_ns * 1e-9
     end_k = round(exp.experiment.duration_s * loop_cfg.rate_hz)
     policy_hold = exp.safety.stop_policy == "hold"
     hold_s = exp.safety.hold_s
@@ -261,6 +260,7 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
     overrun_events = 0
     signals_seen = 0
     k_prev = -1
+    prev_sample_ns = 0
     facts.state = "running"
 
     while True:
@@ -269,7 +269,12 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
         c0 = perf()
         t_s = (slot.deadline_ns - t0) * 1e-9
         flags = TickFlag.SKIPPED_BEFORE if slot.skipped else 0
-        steps = k - k_prev if k_prev >= 0 else 1
+        # the measurement's own interval: the sensor is sampled when the tick wakes, so a
+        # late wake is a longer interval for the estimator and the jump check (in
+        # simulated time this is exactly the grid); replay recomputes it from the log
+        # as k·T + wake_latency_ns
+        sample_ns = slot.woke_ns - t0
+        dt_ns = sample_ns - prev_sample_ns if k_prev >= 0 else period_ns
         fault = None
         stop_reason = None
 
@@ -309,7 +314,7 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
 
         # -- the tick ----------------------------------------------------------------------
         try:
-            m = read(slot.woke_ns - t0)
+            m = read(sample_ns)
         except DriverError as exc:
             _fault(facts, runlog, "driver_error", str(exc), t_s, k)
             facts.exit_reason, facts.exit_code = f"driver_error: {exc}", EXIT_DRIVER
@@ -321,7 +326,7 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
             # can restart it from the log alone
             chain.reset(x)
         if fault is None:
-            fault = check_measurement(x, steps)
+            fault = check_measurement(x, dt_ns / period_ns)
         if phase == _RUNNING:
             r, dr, ddr = trajectory.sample(t_s)
             if trajectory.in_blend(t_s):
@@ -329,7 +334,7 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
         else:
             r, dr, ddr = ramp.sample(t_s)
             flags |= TickFlag.STOPPING
-        volts = step(x, q, r, dr, ddr, steps * period_s)
+        volts = step(x, q, r, dr, ddr, dt_ns * 1e-9)
         if fault is None:
             fault = check_chain(chain.x_hat, chain.dx_hat, chain.e, chain.u, chain.tau,
                                 volts, chain.saturated)
@@ -402,6 +407,7 @@ def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, c
             notify.status(f"t = {t_s:.1f} s, |e| = {abs(chain.e) * 1e3:.3f} mm, "
                           f"overruns {sched.overruns}")
         k_prev = k
+        prev_sample_ns = sample_ns
         if zero_now:
             break
 

@@ -46,17 +46,18 @@ class SafetyMonitor:
         self._x_prev = x0_m
         self.text = ""
 
-    def check_measurement(self, x_m: float, steps: int) -> str | None:
-        """Checks on the raw measurement; ``steps`` = ticks since the previous one."""
+    def check_measurement(self, x_m: float, periods: float) -> str | None:
+        """Checks on the raw measurement; ``periods`` = time since the previous sample in
+        tick periods (1.0 on time; more after a late wake or skipped ticks)."""
         cfg = self.cfg
         if not math.isfinite(x_m):
             self.text = f"slider position is not finite: {x_m!r}"
             return "non_finite_measurement"
         jump = abs(x_m - self._x_prev)
         self._x_prev = x_m
-        if jump > cfg.max_encoder_jump_m * steps:
-            self.text = (f"encoder jumped {jump * 1e3:.3f} mm in {steps} tick(s), limit "
-                         f"{cfg.max_encoder_jump_m * steps * 1e3:.3f} mm")
+        if jump > cfg.max_encoder_jump_m * periods:
+            self.text = (f"encoder jumped {jump * 1e3:.3f} mm in {periods:.2f} tick periods, "
+                         f"limit {cfg.max_encoder_jump_m * periods * 1e3:.3f} mm")
             return "encoder_jump"
         if x_m < cfg.x_min_m or x_m > cfg.x_max_m:
             self.text = (f"slider at {x_m:.6f} m, outside the soft limits "
