@@ -65,9 +65,12 @@ def tracking_metrics(
     ise_per_period: list[float] = []
     if reference_period_s:
         window = np.floor(t_s[counted] / reference_period_s + 1e-9).astype(np.int64)
-        complete = int(math.floor(duration_s / reference_period_s + 1e-9))
+        # complete windows: inside the planned duration and reached by the run (a run
+        # that stopped early lists only the periods it finished)
+        covered_s = min(duration_s, float(t_s[-1]) + period_s)
+        complete = int(math.floor(covered_s / reference_period_s + 1e-9))
         sums = np.bincount(window, weights=weight, minlength=complete)
         first = int(window[0])
         # windows before the first counted tick are blend-only: not listed
-        ise_per_period = [float(v) for v in sums[first:complete]]
+        ise_per_period = [float(v) for v in sums[first:max(first, complete)]]
     return TrackingMetrics(int(e.size), rms, max_abs, ise_per_period, ise_total)

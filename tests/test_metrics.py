@@ -62,3 +62,12 @@ def test_no_counted_tick_gives_nan():
     m = tracking_metrics(t, k, np.zeros(t.size), np.full(t.size, TickFlag.BLEND, np.uint64),
                          period_s=1e-3, reference_period_s=2.0, duration_s=0.5)
     assert math.isnan(m.rms_error_m) and m.counted_ticks == 0
+
+
+def test_a_run_that_stopped_early_lists_only_the_periods_it_finished():
+    t, k = _grid(3.1)          # a 10 s experiment that faulted at 3.1 s
+    e = np.full(t.size, 1e-3)
+    m = tracking_metrics(t, k, e, np.zeros(t.size, np.uint64), period_s=1e-3,
+                         reference_period_s=2.0, duration_s=10.0)
+    assert m.ise_per_period == pytest.approx([0.01 * 2.0])
+    assert m.ise_total == pytest.approx(0.01 * 3.1)
