@@ -45,8 +45,8 @@ from drivers.mechanisms import (
 from drivers.plant import CrankEncoder, CrankPlant, Dac, Friction, LinearPlant, StripEncoder
 from drivers.plant.sensors import read_encoders
 
-#: RK4 step: two per 1 ms tick; tracks the paper's motions to ~1e-8 m even with Coulomb
-#: friction on, ~1e-13 m without (docs/mechanisms.md, bench/plant.py)
+#: RK4 step: two per 1 ms tick; tracks the paper's loops to ~1e-7 m with 1 N of Coulomb
+#: friction, ~1e-13 m without (docs/mechanisms.md, bench/plant.py)
 DEFAULT_SUBSTEP_S = 5e-4
 CRANK_ONLY = ("geometry", "links", "friction", "motor")
 

@@ -15,9 +15,9 @@ viscous term of slope ``F_c/v_s`` (there is no true stiction; a stopped slider u
 force smaller than ``F_c`` creeps at about ``v_s·F/F_c``). That slope makes the ODE
 stiff: with RK4 the rate ``(b + F_c/v_s)/M_eff`` times the substep must stay below the
 stability limit (2.79 on the real axis), which :func:`max_damping_rate` lets the
-driver check at load. The defaults (1 mm/s, 0.01 rad/s) creep below what the paper's
-encoder (21 µm per count) resolves within a second, and allow Coulomb forces of a few
-newtons on a 1 kg slider at 1 ms substeps.
+driver check at load. The defaults (1 mm/s, 0.01 rad/s) creep at most one encoder
+count (21 µm) per 21 ms, and allow Coulomb forces of a few newtons on a 1 kg slider at
+the default 0.5 ms substep.
 
 Config (every key optional; all friction off by default)::
 
