@@ -263,6 +263,8 @@ def _merge_live(rows: list[dict]) -> list[dict]:
         for key in ("p50", "p99", "p999", "max"):
             entry[f"off_{key}"] = float(np.mean([r["wake_us"][key] for r in off]))
             entry[f"on_{key}"] = float(np.mean([r["wake_us"][key] for r in on]))
+            pair = sorted(r["wake_us"][key] for r in off)
+            entry[f"off_spread_{key}"] = pair[-1] / pair[0] - 1 if pair[0] > 0 else math.nan
         entry["on_ticks"] = sum(r["ticks"] for r in on)
         entry["dropped"] = sum(r["dropped"] for r in on)
         entry["push_p50_us"] = float(np.mean([r["push_us"]["p50"] for r in on]))
@@ -278,6 +280,41 @@ def _merge_live(rows: list[dict]) -> list[dict]:
             f" (refused: {', '.join(on[0]['refused'])})" if on[0]["refused"] else "")
         out.append(entry)
     return out
+
+
+def verdicts(result: dict) -> list[str]:
+    """One line per aim of issue 5, from the figures (no judgement beyond the numbers)."""
+    tracking = [r for r in result["writer"] if r["data"] == "tracking"]
+    rest = next(r for r in result["writer"] if r["data"] == "at rest")
+    live = {r["rate_hz"]: r for r in result["live"]}
+    out = [f"≥ 100 000 records/s with zstd: writer {min(r['records_per_s'] for r in tracking):,.0f}"
+           f"–{max(r['records_per_s'] for r in tracking):,.0f}, whole pipeline "
+           f"{result['stress']['records_per_s']:,.0f}.",
+           f"≤ 40 bytes/tick: not met for a moving slider ({tracking[0]['bytes_per_tick']:.0f} "
+           f"B/tick, {tracking[0]['message_index_bytes_per_tick']:.0f} of them the message "
+           f"index); a slider at rest {rest['bytes_per_tick']:.0f} B/tick. See "
+           "docs/log-format.md, \"Bytes per tick\"."]
+    if 1000 in live:
+        out.append(f"≤ 10 % of a core at 1 kHz: logger {live[1000]['logger_cpu_share']:.1%}"
+                   + (f" (10 kHz: {live[10000]['logger_cpu_share']:.1%})" if 10000 in live
+                      else "") + ".")
+    for rate, r in live.items():
+        ratio = {k: r[f"on_{k}"] / r[f"off_{k}"] - 1 for k in ("p50", "p99", "p999")
+                 if r[f"off_{k}"] > 0}
+        spread = ", ".join(f"{k} {r[f'off_spread_{k}']:.0%}" for k in ratio)
+        out.append(f"{rate} Hz, {r['on_ticks']:,} ticks logged: {r['dropped']} dropped; wake "
+                   "latency on vs off " + ", ".join(f"{k} {v:+.0%}" for k, v in ratio.items())
+                   + f"; the two logging-off segments alone differ by {spread}"
+                   + _resolution(ratio, [r[f"off_spread_{k}"] for k in ratio]) + ".")
+    return out
+
+
+def _resolution(ratio: dict[str, float], spreads: list[float]) -> str:
+    if min(spreads) > 0.10:
+        return ", so this run cannot resolve a 10 % criterion"
+    if all(abs(v) <= 0.10 for v in ratio.values()):
+        return ": within 10 %"
+    return ": more than 10 % apart"
 
 
 def write_results(result: dict) -> None:
@@ -322,7 +359,9 @@ def write_results(result: dict) -> None:
     lines += ["", f"Real-time set-up of the live loop: {result['live'][0]['realtime']}.", "",
               "## Reader", "",
               f"`read_log` on {rd['ticks']:,} ticks ({rd['file_mib']:.0f} MiB): "
-              f"{rd['seconds']:.2f} s, {rd['ticks_per_s'] / 1e6:.2f} M ticks/s.", ""]
+              f"{rd['seconds']:.2f} s, {rd['ticks_per_s'] / 1e6:.2f} M ticks/s.", "",
+              "## Against the issue's aims", ""] + [f"- {line}" for line in verdicts(result)]
+    lines.append("")
     (RESULTS / "logger.md").write_text("\n".join(lines))
 
 

@@ -407,3 +407,32 @@ def test_mcap_core_reads_the_file_with_crcs(tmp_path):
     out = subprocess.run(["node", str(script), str(path)], env=env, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 1 and ("CRC" in out.stderr or "decompression" in out.stderr)
+
+
+def test_foxglove_layout_plots_real_fields():
+    """docs/foxglove-layout.json: every panel is placed, every path is a tick field or
+    the event topic, and the issue's plots (tracking, error, command/torque/volts,
+    timing) are all there."""
+    from daemon.log.record import TICK_FIELD_NAMES
+
+    doc = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
+    placed: list[str] = []
+
+    def walk(node) -> None:
+        if isinstance(node, str):
+            placed.append(node)
+        else:
+            walk(node["first"])
+            walk(node["second"])
+
+    walk(doc["layout"])
+    assert sorted(placed) == sorted(doc["configById"])
+    fields = set()
+    for panel_id, config in doc["configById"].items():
+        for p in config.get("paths", []):
+            topic, _, field = p["value"].partition(".")
+            assert topic == TICK_TOPIC and field in TICK_FIELD_NAMES, (panel_id, p)
+            fields.add(field)
+        if "topicPath" in config:
+            assert config["topicPath"] == EVENT_TOPIC
+    assert {"r", "x", "e", "u", "tau", "volts", "wake_latency_ns", "compute_ns"} <= fields
