@@ -29,14 +29,6 @@ NB = 5                      # bodies: crank, block, slotted link, coupler, slide
 CRANK, BLOCK, SLOT, COUPLER, SLIDER = range(NB)
 
 
-def _rot(phi: float) -> np.ndarray:
-    c, s = math.cos(phi), math.sin(phi)
-    return np.array([[c, -s], [s, c]])
-
-
-_PERP = np.array([[0.0, -1.0], [1.0, 0.0]])   # d(rot)/dφ = rot·_PERP
-
-
 class Multibody:
     """The chain as bodies and joints, in the world frame of the mechanism's docs."""
 
@@ -51,62 +43,62 @@ class Multibody:
         self.mass[2::3] = [max(j, 0.0) for _, j in params]
         self.gravity = lk.gravity_m_s2
         self.friction, self.torque = friction, torque_nm
+        self._kkt = np.zeros((3 * NB + 14, 3 * NB + 14))
+        self._kkt[:3 * NB, :3 * NB] = np.diag(self.mass)
 
-    # each joint: a point on body i (local offset s_i along the link) equals a point on
-    # body j or a fixed point; returns rows of Φz and the γ entries
-    def _point(self, z, zd, i: int, s_local: tuple[float, float]):
-        phi, dphi = z[3 * i + 2], zd[3 * i + 2]
-        s = np.array(s_local)
-        jac = np.zeros((2, 3 * NB))
-        jac[:, 3 * i:3 * i + 2] = np.eye(2)
-        jac[:, 3 * i + 2] = _rot(phi) @ _PERP @ s
-        return z[3 * i:3 * i + 2] + _rot(phi) @ s, jac, _rot(phi) @ s * dphi * dphi
-
+    # Every joint point lies on a link's axis: body i's point at distance s from its
+    # centre of mass along the link, P = r_i + s·(cos φ_i, sin φ_i). Its rows of Φz are
+    # [I₂ | s·(−sin φ_i, cos φ_i)] and its γ = s·φ̇_i²·(cos φ_i, sin φ_i).
     def constraints(self, z, zd):
-        """(Φ, Φz, γ) for the 14 joint equations."""
+        """(Φ, Φz, γ) for the 14 joint equations (plain floats: this runs ~10⁴ times)."""
         g = self.g
-        phis, jacs, gammas = [], [], []
+        zl, zdl = z.tolist(), zd.tolist()
+        jac = np.zeros((14, 3 * NB))
+        phi: list[float] = []
+        gamma: list[float] = []
+        row = 0
 
-        def equal(a, b):            # a, b = (position, jacobian, gamma) or fixed point
-            pa, ja, ga = a
-            pb, jb, gb = b if isinstance(b, tuple) else (b, 0.0, 0.0)
-            phis.append(pa - pb)
-            jacs.append(ja - jb)
-            gammas.append(ga - gb)
+        def joint(i: int, s: float, j: int | None, s_j: float, fixed=(0.0, 0.0)) -> None:
+            """point s on body i == point s_j on body j (or the fixed point)."""
+            nonlocal row
+            terms = [(i, s, 1.0)] + ([(j, s_j, -1.0)] if j is not None else [])
+            px, py, gx, gy = -fixed[0], -fixed[1], 0.0, 0.0
+            for body, dist, sign in terms:
+                ang, dang = zl[3 * body + 2], zdl[3 * body + 2]
+                c, sn = math.cos(ang), math.sin(ang)
+                px += sign * (zl[3 * body] + dist * c)
+                py += sign * (zl[3 * body + 1] + dist * sn)
+                gx += sign * dist * dang * dang * c
+                gy += sign * dist * dang * dang * sn
+                jac[row, 3 * body] = sign
+                jac[row + 1, 3 * body + 1] = sign
+                jac[row, 3 * body + 2] = -sign * dist * sn
+                jac[row + 1, 3 * body + 2] = sign * dist * c
+            phi.extend((px, py))
+            gamma.extend((gx, gy))
+            row += 2
 
-        equal(self._point(z, zd, CRANK, (-self.c2, 0.0)), self.o2)
-        equal(self._point(z, zd, CRANK, (g.r2_m - self.c2, 0.0)),
-              self._point(z, zd, BLOCK, (0.0, 0.0)))
-        equal(self._point(z, zd, SLOT, (-self.c4, 0.0)), np.zeros(2))
-        equal(self._point(z, zd, SLOT, (g.r4_m - self.c4, 0.0)),
-              self._point(z, zd, COUPLER, (-self.c5, 0.0)))
-        equal(self._point(z, zd, COUPLER, (g.r5_m - self.c5, 0.0)),
-              self._point(z, zd, SLIDER, (0.0, 0.0)))
-        rows = [np.concatenate(phis)], [np.vstack(jacs)], [np.concatenate(gammas)]
-        # block turns with the slotted link, and its centre stays on the slot's line
-        # through O4: n(φ4)·r3 = 0
-        phi4, dphi4 = z[3 * SLOT + 2], zd[3 * SLOT + 2]
-        e = np.array([math.cos(phi4), math.sin(phi4)])
-        n = np.array([-math.sin(phi4), math.cos(phi4)])
-        r3, dr3 = z[3 * BLOCK:3 * BLOCK + 2], zd[3 * BLOCK:3 * BLOCK + 2]
-        extra_phi = [z[3 * BLOCK + 2] - phi4, n @ r3]
-        j_angle = np.zeros(3 * NB)
-        j_angle[3 * BLOCK + 2], j_angle[3 * SLOT + 2] = 1.0, -1.0
-        j_line = np.zeros(3 * NB)
-        j_line[3 * BLOCK:3 * BLOCK + 2] = n
-        j_line[3 * SLOT + 2] = -(e @ r3)
-        extra_gamma = [0.0, 2.0 * dphi4 * (e @ dr3) + dphi4 * dphi4 * (n @ r3)]
-        # slider on its line, not turning
-        j_line_s = np.zeros(3 * NB)
-        j_rot_s = np.zeros(3 * NB)
+        joint(CRANK, -self.c2, None, 0.0, fixed=tuple(self.o2))       # crank on O2
+        joint(CRANK, g.r2_m - self.c2, BLOCK, 0.0)                    # pin A
+        joint(SLOT, -self.c4, None, 0.0)                              # slotted link on O4
+        joint(SLOT, g.r4_m - self.c4, COUPLER, -self.c5)              # pin B
+        joint(COUPLER, g.r5_m - self.c5, SLIDER, 0.0)                 # slider pin
+        # the block turns with the slotted link, and its centre stays on the slot's line
+        # through O4: n(φ4)·r3 = 0, n = (−sin φ4, cos φ4), e = (cos φ4, sin φ4)
+        phi4, dphi4 = zl[3 * SLOT + 2], zdl[3 * SLOT + 2]
+        ex, ey = math.cos(phi4), math.sin(phi4)
+        x3, y3, dx3, dy3 = zl[3 * BLOCK], zl[3 * BLOCK + 1], zdl[3 * BLOCK], zdl[3 * BLOCK + 1]
+        jac[10, 3 * BLOCK + 2], jac[10, 3 * SLOT + 2] = 1.0, -1.0
+        jac[11, 3 * BLOCK], jac[11, 3 * BLOCK + 1] = -ey, ex
+        jac[11, 3 * SLOT + 2] = -(ex * x3 + ey * y3)
+        phi += [zl[3 * BLOCK + 2] - phi4, -ey * x3 + ex * y3]
+        gamma += [0.0, 2.0 * dphi4 * (ex * dx3 + ey * dy3) + dphi4 * dphi4 * (-ey * x3 + ex * y3)]
+        # the slider on its line, not turning
         across = 3 * SLIDER + (0 if self.inverted else 1)
-        j_line_s[across], j_rot_s[3 * SLIDER + 2] = 1.0, 1.0
-        extra_phi += [z[across] - self.h, z[3 * SLIDER + 2]]
-        extra_gamma += [0.0, 0.0]
-        phi = np.concatenate([rows[0][0], extra_phi])
-        jac = np.vstack([rows[1][0], j_angle, j_line, j_line_s, j_rot_s])
-        gamma = np.concatenate([rows[2][0], extra_gamma])
-        return phi, jac, gamma
+        jac[12, across], jac[13, 3 * SLIDER + 2] = 1.0, 1.0
+        phi += [zl[across] - self.h, zl[3 * SLIDER + 2]]
+        gamma += [0.0, 0.0]
+        return np.array(phi), jac, np.array(gamma)
 
     def forces(self, zd) -> np.ndarray:
         f = np.zeros(3 * NB)
@@ -124,9 +116,7 @@ class Multibody:
     def rhs(self, _t: float, y: np.ndarray) -> np.ndarray:
         z, zd = y[:3 * NB], y[3 * NB:]
         _, jac, gamma = self.constraints(z, zd)
-        nc = jac.shape[0]
-        kkt = np.zeros((3 * NB + nc, 3 * NB + nc))
-        kkt[:3 * NB, :3 * NB] = np.diag(self.mass)
+        kkt = self._kkt
         kkt[:3 * NB, 3 * NB:] = jac.T
         kkt[3 * NB:, :3 * NB] = jac
         sol = np.linalg.solve(kkt, np.concatenate([self.forces(zd), gamma]))
