@@ -43,6 +43,7 @@ RESULTS = REPO / "bench" / "results"
 GOLDEN_YAML = REPO / "tests" / "golden" / "pp.yaml"
 BUDGETS_S = {"summary": 10.0, "plot": 20.0}
 BUDGET_RSS_MIB = 2048.0
+REPEATS = {"summary": 3, "plot": 3}
 PERIOD_NS = 1_000_000
 
 
@@ -63,19 +64,21 @@ def build_log(path: Path, n: int) -> dict:
 
 
 def timed_process(argv: list[str]) -> dict:
-    """Wall time, exit status and peak RSS of one whole process."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall_s = time.perf_counter() - t0
-    out = proc.stdout.read().decode()
-    err = proc.stderr.read().decode()
-    proc.stdout.close()
-    proc.stderr.close()
-    proc.returncode = os.waitstatus_to_exitcode(status)
+    """Wall time, exit status and peak RSS of one whole process. Its output goes to
+    files, not pipes: a pipe's 64 KiB buffer would block the child while we wait."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, cwd=REPO)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall_s = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        stdout_bytes = len(out.read())
+        err_text = err.read().decode(errors="replace").strip()
     return {"argv": argv[3:], "wall_s": wall_s, "max_rss_mib": usage.ru_maxrss / 1024,
-            "exit_code": proc.returncode, "stdout_bytes": len(out),
-            "stderr_tail": err.strip().splitlines()[-1:] if err.strip() else []}
+            "exit_code": proc.returncode, "stdout_bytes": stdout_bytes,
+            "stderr_tail": err_text.splitlines()[-1:] if err_text else []}
 
 
 def reader_rates(path: Path, small: Path) -> dict:
@@ -103,15 +106,23 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--keep", metavar="DIR", help="keep the log and outputs here")
+    ap.add_argument("--reuse", action="store_true",
+                    help="with --keep: use the log already there (if its size matches)")
     args = ap.parse_args()
     n = round(args.hours * 3600 * 1e9 / PERIOD_NS)
     workdir = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="replay-bench-"))
     workdir.mkdir(parents=True, exist_ok=True)
     log = workdir / "hour.mcap"
     small = workdir / "small.mcap"
-    print(f"building {n} ticks in {log} ...", flush=True)
-    built = build_log(log, n)
-    build_log(small, 200_000)
+    if args.reuse and log.exists() and small.exists():
+        from daemon.log.reader import read_log
+
+        built = {"ticks": len(read_log(log, topics_only_ticks=True).ticks), "build_s": 0.0,
+                 "file_mib": log.stat().st_size / 2**20}
+    else:
+        print(f"building {n} ticks in {log} ...", flush=True)
+        built = build_log(log, n)
+        build_log(small, 200_000)
     print(f"  {built['build_s']:.1f} s, {built['file_mib']:.1f} MiB", flush=True)
 
     py = [sys.executable, "-m", "daemon", "replay", str(log)]
@@ -127,10 +138,16 @@ def main() -> int:
             runs[name] = {"skipped": f"{GOLDEN_YAML.relative_to(REPO)} does not exist yet"}
             continue
         print(f"{name}: {' '.join(argv[3:])}", flush=True)
-        runs[name] = timed_process(argv)
-        r = runs[name]
-        print(f"  {r['wall_s']:.2f} s, {r['max_rss_mib']:.0f} MiB, exit {r['exit_code']}",
-              flush=True)
+        # the budgeted commands run 3 times (a shared machine: the median is the figure)
+        tries = [timed_process(argv) for _ in range(REPEATS.get(name, 1))]
+        walls = sorted(t["wall_s"] for t in tries)
+        r = dict(tries[0])
+        r.update(wall_s=walls[len(walls) // 2], wall_all_s=walls,
+                 max_rss_mib=max(t["max_rss_mib"] for t in tries),
+                 exit_code=max(t["exit_code"] for t in tries))
+        runs[name] = r
+        print(f"  median {r['wall_s']:.2f} s of {len(walls)}, {r['max_rss_mib']:.0f} MiB, "
+              f"exit {r['exit_code']}", flush=True)
     rates = reader_rates(log, small)
     csv_path = workdir / "hour.csv"
     if csv_path.exists():
@@ -168,17 +185,19 @@ def markdown(r: dict) -> str:
         f"Synthetic log: {log['ticks']:,} ticks (1 kHz), {log['file_mib']:.1f} MiB "
         f"(zstd chunks of 1000 ticks), built in {log['build_s']:.1f} s.",
         "",
-        "| command (whole process) | wall s | budget s | peak RSS MiB | exit |",
-        "|---|---:|---:|---:|---:|",
+        "| command (whole process) | wall s (median) | all runs s | budget s | peak RSS MiB "
+        "| exit |",
+        "|---|---:|---|---:|---:|---:|",
     ]
     for name, run in r["runs"].items():
         if "skipped" in run:
-            lines.append(f"| `replay LOG` {name} | n/a: {run['skipped']} | | | |")
+            lines.append(f"| `replay LOG` {name} | n/a: {run['skipped']} | | | | |")
             continue
         budget = r["budgets"]["wall_s"].get(name)
         lines.append(
             f"| `replay LOG {' '.join(a for a in run['argv'][2:] if not a.startswith('/'))}`"
-            f" | {run['wall_s']:.2f} | {budget if budget else '–'} | "
+            f" | {run['wall_s']:.2f} | {', '.join(f'{w:.2f}' for w in run['wall_all_s'])} | "
+            f"{budget if budget else '–'} | "
             f"{run['max_rss_mib']:.0f} | {run['exit_code']} |")
     lines += [
         "",

@@ -148,3 +148,18 @@ def test_run_and_replay_json_agree_key_by_key(experiment_file, tmp_path, capsys,
     # and the JSON text of the common keys is identical (same float repr, NaN → null)
     common = {k: ran[k] for k in ran if k != "log_path"}
     assert json.dumps(_json_safe({k: replayed[k] for k in common})) == json.dumps(common)
+
+
+@pytest.mark.parametrize("name", ["pp", "smc_b_error", "pid"])
+def test_golden_logs_replay_to_the_summary_their_run_stored(name):
+    """The loop stores its own summary in the log's end record; replay's, rebuilt from
+    the tick records and the stored facts, equals it key by key (log_path aside)."""
+    path = Path(__file__).resolve().parent / "golden" / f"{name}.mcap"
+    log = open_log(path)
+    stored = log.stored_summary
+    assert stored is not None and stored["ticks"] == log.n_ticks > 400
+    replayed = replay_summary(log)
+    for key in stored:
+        if key != "log_path":
+            assert replayed[key] == stored[key], key
+    assert replayed["timing_histograms"] == log.timing_histograms

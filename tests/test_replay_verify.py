@@ -53,9 +53,29 @@ def _first(mask: np.ndarray) -> int:
 
 @pytest.mark.parametrize("name", GOLDEN_LOGS)
 def test_golden_logs_verify(name):
-    result = verify_log(open_log(GOLDEN / f"{name}.mcap"))
+    log = open_log(GOLDEN / f"{name}.mcap")
+    result = verify_log(log)
     assert result.identical, result.first and result.first.describe()
-    assert result.ticks_checked == 500 and result.differing_ticks == 0
+    assert result.ticks_checked == log.n_ticks > 400 and result.differing_ticks == 0
+
+
+def test_the_real_time_golden_log_has_late_wakes_and_skipped_ticks():
+    """pid.mcap was recorded in real time: its re-run only passes if the sample
+    intervals k·T + wake latency (and the skipped ticks) are recomputed exactly."""
+    t = read_log(GOLDEN / "pid.mcap").ticks
+    assert np.count_nonzero(t["wake_latency_ns"]) > 100
+    assert np.any(np.diff(t["k"]) > 1)
+
+
+@pytest.mark.parametrize("name,index", [("smc_b_error", 200), ("pid", 300)])
+def test_a_changed_wake_latency_changes_that_ticks_interval(tmp_path, name, index):
+    """1 µs more latency on one record: the estimator's interval to it, and from it,
+    changes; the first difference is that tick's velocity estimate."""
+    src = GOLDEN / f"{name}.mcap"
+    ticks = read_log(src).ticks.copy()
+    ticks["wake_latency_ns"][index] += 1000
+    result = verify_log(open_log(_rewrite(src, tmp_path / "lat.mcap", ticks=ticks)))
+    assert (result.first.index, result.first.field) == (index, "dx_hat")
 
 
 def test_cli_verify_ok(capsys):
@@ -150,7 +170,8 @@ def test_saturation_flag_and_safe_output_are_checked(tmp_path):
     ticks = read_log(src).ticks.copy()
     ticks["flags"][-1] |= np.uint64(TickFlag.SAFE_OUTPUT)  # claims the safe output ...
     result = verify_log(open_log(_rewrite(src, tmp_path / "s.mcap", ticks=ticks)))
-    assert (result.first.index, result.first.field) == (499, "volts")  # ... but wrote volts
+    last = ticks.size - 1
+    assert (result.first.index, result.first.field) == (last, "volts")  # ... wrote volts
     ticks["volts"][-1] = 0.0                                # now it did write 0 V
     assert verify_log(open_log(_rewrite(src, tmp_path / "s2.mcap", ticks=ticks))).identical
 
@@ -163,7 +184,7 @@ def test_a_truncated_golden_log_verifies_what_it_holds(tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
     log = open_log(cut)
-    assert not log.complete and 0 < log.n_ticks < 500
+    assert not log.complete and 0 < log.n_ticks < len(read_log(GOLDEN / "pid.mcap").ticks)
     assert verify_log(log).identical
 
 

@@ -60,7 +60,7 @@ def run_counterfactual(log: ReplayLog, config_path: str | Path) -> Counterfactua
         notes.append(f"the config's loop runs at {exp.loop.rate_hz:g} Hz, the log at "
                      f"{1e9 / log.period_ns:g} Hz: the chain was stepped at the log's rate")
     safe_volts = exp.driver.safe_volts()
-    result = rerun_chain(build_chain(exp), log.ticks, log.period_s, written="own",
+    result = rerun_chain(build_chain(exp), log.ticks, log.period_ns, written="own",
                          safe_volts=safe_volts)
     commands = _commands(result, log.ticks["flags"], safe_volts)
     stats = {name: command_stats(commands[name], log.ticks[name]) for name, _ in COMMANDS}

@@ -32,6 +32,8 @@ from daemon.replay.source import ReplayLog
 ENVELOPE_BINS = 2000
 #: more reference periods than this are drawn as a filled step outline, not bars
 MAX_BARS = 60
+#: bars get their value written above them up to this many periods
+MAX_BAR_LABELS = 8
 
 _C_REF, _C_MEAS, _C_CMD, _C_ALT, _C_LIMIT = "#444444", "#1f77b4", "#2ca02c", "#d62728", "#d62728"
 
@@ -199,6 +201,7 @@ def _ise_panel(ax, summary: dict) -> None:
     ax.set_ylabel("ISE [m²·s]  (∫(100·e)² dt)")
     if len(ise) <= 20:
         ax.set_xticks(idx)
+    if len(ise) <= MAX_BAR_LABELS:
         for i, v in zip(idx, ise, strict=True):
             ax.annotate(f"{v:.3g}", (i, v), ha="center", va="bottom", fontsize=8)
     ax.grid(True, axis="y", linewidth=0.4, alpha=0.5)
@@ -224,7 +227,9 @@ def _latency_panel(ax, latency_ns: np.ndarray, pct_us: dict) -> None:
     ax.set_yscale("log")
     from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
-    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    # 1-2-5 labels only where they fit (≤ 2 decades); decades otherwise
+    subs = (1.0, 2.0, 5.0) if hi / lo <= 100.0 else (1.0,)
+    ax.xaxis.set_major_locator(LogLocator(subs=subs))
     ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
     ax.xaxis.set_minor_formatter(NullFormatter())  # 2×10¹… labels collide on a narrow axis
     ax.set_ylim(0.5, max(counts.max(), 1) * 2)

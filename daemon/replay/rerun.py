@@ -1,14 +1,17 @@
 """Run a control chain open loop on a log's measurements (``--verify``, ``--controller``).
 
-The loop (daemon/loop/runner.py) does, on every tick, with ``steps = k − k_prev`` (1, or
-more after skipped ticks; 1 on the first tick)::
+The loop (daemon/loop/runner.py) samples the sensor when a tick wakes, at
+``sample_ns = k·T + wake_latency_ns`` after its t0, and does on every tick::
 
+    dt_ns = sample_ns − prev_sample_ns      # T on the first tick; longer after a late
+                                            # wake or skipped ticks
     chain.reset(x)                          # first tick only: its own measurement
-    volts = chain.step(x, q, r, dr, ddr, steps * period_s)
+    volts = chain.step(x, q, r, dr, ddr, dt_ns * 1e-9)
     ... safety; SAFE_OUTPUT → the driver's safe output is written instead ...
     chain.applied(volts_written, q)
 
-:func:`rerun_chain` repeats exactly that sequence on the logged ``x, q, r, ṙ, r̈, k``.
+:func:`rerun_chain` repeats exactly that sequence, in the same integer and float
+operations, on the logged ``x, q, r, ṙ, r̈, k, wake_latency_ns``.
 The reference is taken from the log (the start-up blend and a hold ramp depend on the
 run), and the plant is *not* re-simulated: the measurements are what they were.
 
@@ -19,13 +22,14 @@ What the chain is told was applied (``written``):
 - ``"own"`` — the chain's own volts, or the safe output on the ticks the run wrote it
   (flag SAFE_OUTPUT): ``--controller``, "what would this config have commanded".
 
-The Python loop runs a few µs per tick (the chain's own cost); outputs are gathered in
-lists and turned into arrays at the end.
+The Python loop runs a few µs per tick (the chain's own cost); inputs and outputs live in
+stdlib ``array`` buffers (8 bytes a value) and become numpy arrays without a copy.
 """
 
 from __future__ import annotations
 
 import tempfile
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -80,37 +84,36 @@ def build_chain(exp) -> ControlChain:
 def rerun_chain(
     chain: ControlChain,
     ticks: np.ndarray,
-    period_s: float,
+    period_ns: int,
     *,
     written: Literal["logged", "own"],
     safe_volts: float = 0.0,
 ) -> RerunResult:
     """Step ``chain`` over ``ticks`` as the loop did (module doc)."""
     n = int(ticks.size)
-    outs: list[list[float]] = [[] for _ in OUTPUT_FIELDS]
-    sat: list[bool] = []
-    flo: list[bool] = []
+    # stdlib arrays, not lists: 8 B a value instead of a 32 B float object (a 3.6 M-tick
+    # log re-runs in ~0.5 GiB), and indexing still yields plain Python floats
+    outs = [array("d") for _ in OUTPUT_FIELDS]
+    sat, flo = array("b"), array("b")
     if n:
-        x_col = ticks["x"].tolist()
-        q_col = ticks["q"].tolist()
-        r_col = ticks["r"].tolist()
-        dr_col = ticks["dr"].tolist()
-        ddr_col = ticks["ddr"].tolist()
-        k_col = ticks["k"].tolist()
-        logged_volts = ticks["volts"].tolist()
-        safe_mask = (ticks["flags"] & np.uint64(TickFlag.SAFE_OUTPUT)).astype(bool).tolist()
+        x_col, q_col, r_col, dr_col, ddr_col, logged_volts = (
+            _doubles(ticks[name]) for name in ("x", "q", "r", "dr", "ddr", "volts"))
+        k_col = _ints(ticks["k"])
+        latency_col = _ints(ticks["wake_latency_ns"])
+        safe_mask = array("b", ((ticks["flags"] & np.uint64(TickFlag.SAFE_OUTPUT)) != 0)
+                          .astype(np.int8).tobytes())
         own = written == "own"
         a_xh, a_dxh, a_e, a_de, a_u, a_s, a_tau, a_v = (o.append for o in outs)
         a_sat, a_flo = sat.append, flo.append
         step, applied = chain.step, chain.applied
         chain.reset(x_col[0])
-        k_prev = -1
+        prev_sample_ns = -1
         for i in range(n):
-            k = k_col[i]
-            steps = k - k_prev if k_prev >= 0 else 1
-            k_prev = k
+            sample_ns = k_col[i] * period_ns + latency_col[i]
+            dt_ns = sample_ns - prev_sample_ns if prev_sample_ns >= 0 else period_ns
+            prev_sample_ns = sample_ns
             q = q_col[i]
-            volts = step(x_col[i], q, r_col[i], dr_col[i], ddr_col[i], steps * period_s)
+            volts = step(x_col[i], q, r_col[i], dr_col[i], ddr_col[i], dt_ns * 1e-9)
             a_xh(chain.x_hat)
             a_dxh(chain.dx_hat)
             a_e(chain.e)
@@ -125,9 +128,17 @@ def rerun_chain(
                 applied(safe_volts if safe_mask[i] else volts, q)
             else:
                 applied(logged_volts[i], q)
-    arrays = [np.array(o, dtype=np.float64) for o in outs]
-    return RerunResult(*arrays, saturated=np.array(sat, dtype=bool),
-                       floored=np.array(flo, dtype=bool))
+    arrays = [np.frombuffer(o, dtype=np.float64) for o in outs]
+    return RerunResult(*arrays, saturated=np.frombuffer(sat, dtype=np.int8).astype(bool),
+                       floored=np.frombuffer(flo, dtype=np.int8).astype(bool))
+
+
+def _doubles(column: np.ndarray) -> array:
+    return array("d", np.ascontiguousarray(column, dtype=np.float64).tobytes())
+
+
+def _ints(column: np.ndarray) -> array:
+    return array("q", np.ascontiguousarray(column, dtype=np.int64).tobytes())
 
 
 def logged_experiment(log: ReplayLog):

@@ -6,9 +6,10 @@ command needs on top of the raw contents:
 - the loop period (``period_ns`` from the ``sliderctl.experiment`` metadata; inferred
   from the tick times when the metadata was lost),
 - the experiment YAML text, its resolved config (JSON), and
-- the run's facts: the ``sliderctl.summary`` record the loop writes at the end of a run
-  (``summary``, ``facts``, ``timing_histograms``, each a JSON string). A truncated log has
-  no such record; its facts are then rebuilt from the experiment metadata with
+- the run's facts: at the end of a run the loop's ``summary``, ``facts`` and
+  ``timing_histograms`` (each a JSON string) go into the log's end record
+  (``sliderctl.log_summary``, with the logger's counts). A truncated log has no end
+  record; its facts are then rebuilt from the experiment metadata with
   ``exit_reason = "unknown (log truncated)"`` and ``exit_code = None`` (unknown).
 
 Bad input becomes a :class:`ReplayError` carrying the replay exit code (module
@@ -20,6 +21,7 @@ A truncated file is not an error: ``complete`` is False and ``note`` says what w
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,9 +39,6 @@ from daemon.replay import (
 )
 from daemon.summary import RunFacts
 from drivers.errors import SliderctlError
-
-#: name of the metadata record the loop writes when a run ends
-SUMMARY_METADATA_NAME = "sliderctl.summary"
 
 #: exit_reason of a log that lost its end (no summary record)
 TRUNCATED_EXIT_REASON = "unknown (log truncated)"
@@ -84,7 +83,7 @@ class ReplayLog:
 
     @property
     def period_s(self) -> float:
-        # the loop's own expression (runner: period_ns * 1e-9), so dt matches bit for bit
+        # the runner's expression for RunFacts.period_s (period_ns * 1e-9): same bits
         return self.period_ns * 1e-9
 
     @property
@@ -92,22 +91,27 @@ class ReplayLog:
         return int(self.ticks.size)
 
     def facts(self) -> RunFacts:
-        """The run's facts, with ``log_path`` = the replayed path."""
-        if self.stored_facts is not None:
-            facts = RunFacts(**self.stored_facts)
-            facts.log_path = str(self.path)
-            return facts
-        return RunFacts(
+        """The run's facts, with ``log_path`` = the replayed path: the stored ones where
+        the log has them (keys this build does not know are ignored, missing ones keep
+        the values rebuilt from the experiment metadata)."""
+        facts = RunFacts(
             experiment=self.experiment_name(),
             controller=self.controller_type(),
             exit_reason=NO_SUMMARY_EXIT_REASON if self.complete else TRUNCATED_EXIT_REASON,
             exit_code=None,  # type: ignore[arg-type]  # unknown: JSON null
-            log_path=str(self.path),
+            log_path="",
             period_s=self.period_s,
             reference_period_s=self.reference_period_s(),
             duration_s=self.duration_s(),
             state="unknown",
         )
+        if self.stored_facts is not None:
+            known = {f.name for f in dataclasses.fields(RunFacts)}
+            for key, value in self.stored_facts.items():
+                if key in known:
+                    setattr(facts, key, value)
+        facts.log_path = str(self.path)
+        return facts
 
     # -- what the metadata says ------------------------------------------------------
     def experiment_name(self) -> str:
@@ -216,9 +220,6 @@ def _summary_metadata(contents: Any) -> dict[str, str]:
         value = getattr(contents, name, None)
         if isinstance(value, dict) and "facts" in value:
             return value
-    records = getattr(contents, "metadata_records", None)
-    if isinstance(records, dict) and isinstance(records.get(SUMMARY_METADATA_NAME), dict):
-        return records[SUMMARY_METADATA_NAME]
     return {}
 
 

@@ -74,7 +74,7 @@ def verify_log(log: ReplayLog) -> VerifyResult:
     """Re-run the log's own config on its measurements; compare (module doc)."""
     exp = logged_experiment(log)
     safe_volts = exp.driver.safe_volts()
-    result = rerun_chain(build_chain(exp), log.ticks, log.period_s, written="logged",
+    result = rerun_chain(build_chain(exp), log.ticks, log.period_ns, written="logged",
                          safe_volts=safe_volts)
     return compare_rerun(log.ticks, result, safe_volts)
 

@@ -1,10 +1,12 @@
 # Golden log: the PID baseline (paper eq. 32, filtered derivative with the paper's N,
 # output limit and anti-windup) on the paper's linearised inverted-Whitworth slider
 # (eq. 31) with a constant offset for the integrator to remove; no compensator (the PID's
-# output is the volts); 0.5 s at 1 kHz. Regenerate with tests/golden/make_golden.py only when a
+# output is the volts); 0.5 s at 1 kHz in real time, so the log holds real wake
+# latencies and skipped ticks (the estimator and the PID integrate over the sample's own
+# interval, k·T + wake latency). Regenerate with tests/golden/make_golden.py only when a
 # change is meant to alter it.
 experiment: {name: golden_pid, duration_s: 0.5}
-loop: {rate_hz: 1000, realtime: false}
+loop: {rate_hz: 1000, realtime: true}   # real time: wake latencies and overruns in the log
 slider: {mass_kg: 4.5e-4, gravity: true}
 trajectory: {type: sine, offset_m: -0.22, amplitude_m: 0.01, frequency_hz: 2.0, blend_s: 0.2}
 estimator: {type: finite_difference, cutoff_hz: 100}
