@@ -91,8 +91,9 @@ def test_bad_paths_fail_before_anything_is_armed(tmp_path):
     with pytest.raises(LogError, match="file exists"):
         _start(tmp_path / "taken.mcap")
     assert (tmp_path / "taken.mcap").read_bytes() == b"keep me"
-    # a directory the access check passes but the logger cannot create in
-    with pytest.raises(LogError, match="cannot create /proc/sliderctl-test.mcap"):
+    # as root, /proc passes the access check and it is the logger that cannot create
+    with pytest.raises(LogError, match=r"cannot create /proc/sliderctl-test.mcap|"
+                                       r"directory /proc is not writable"):
         _start(Path("/proc/sliderctl-test.mcap"))
 
 
