@@ -10,7 +10,8 @@ contribution to the reduced inertia (DESIGN.md §5) is
 where ``p`` is the centre of mass and ``φ`` the link's angle. The motor's rotor (through
 its gearing) belongs to the crank's inertia.
 
-Config (every key optional, default 0; the mechanism says which links it has)::
+Config (default 0 for every key but ``crank.inertia_kg_m2`` and ``slider.mass_kg``,
+which are required; the mechanism says which links and keys it has)::
 
     links:
       gravity_m_s2: 9.81
