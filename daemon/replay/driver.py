@@ -81,7 +81,7 @@ class ReplayDriver(Driver):
         from daemon.replay.source import ReplayError, open_log
 
         try:
-            log = open_log(path)
+            log = open_log(path, events=False)
         except ReplayError as exc:
             raise section.error("log", f"must be a readable run log ({exc})", raw_path) from None
         if log.n_ticks == 0:

@@ -167,8 +167,9 @@ class ReplayLog:
         return None
 
 
-def open_log(path: str | Path) -> ReplayLog:
-    """Read a log whole. Raises :class:`ReplayError` (with its exit code) on bad input."""
+def open_log(path: str | Path, *, events: bool = True) -> ReplayLog:
+    """Read a log whole (``events=False``: skip the event messages). Raises
+    :class:`ReplayError` (with its exit code) on bad input."""
     from daemon.log.reader import LogReadError, read_log
 
     path = Path(path)
@@ -177,7 +178,7 @@ def open_log(path: str | Path) -> ReplayLog:
     if path.is_dir():
         raise ReplayError(f"{path}: is a directory, expected an MCAP log file")
     try:
-        contents = read_log(path)
+        contents = read_log(path, topics_only_ticks=not events)
     except LogReadError as exc:
         reason = getattr(exc, "reason", "")
         raise ReplayError(str(exc), _EXIT_BY_REASON.get(reason, EXIT_NOT_MCAP)) from None
