@@ -163,3 +163,23 @@ def test_golden_logs_replay_to_the_summary_their_run_stored(name):
         if key != "log_path":
             assert replayed[key] == stored[key], key
     assert replayed["timing_histograms"] == log.timing_histograms
+
+
+@pytest.mark.parametrize("name", ["whitworth_smc_b_error", "inverted_whitworth_pid"])
+def test_shipped_experiment_run_replay_and_verify(tmp_path, capsys, name):
+    """A shipped experiment on the simulated crank rig, shortened: ``replay --json``
+    equals ``run --json`` key by key, and ``--verify`` reproduces every tick."""
+    config = HERE.parent / "config" / f"{name}.yaml"
+    log = tmp_path / "run.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "daemon", "run", str(config), "--duration", "1.5", "--json",
+         "--no-status", "--log", str(log)],
+        cwd=HERE.parent, capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    ran = json.loads(proc.stdout)
+    assert main(["replay", str(log), "--json", "--verify"]) == 0
+    replayed = json.loads(capsys.readouterr().out)
+    assert {k: replayed[k] for k in ran if k != "log_path"} == {
+        k: v for k, v in ran.items() if k != "log_path"}
+    assert replayed["verify"]["identical"]
+    assert replayed["verify"]["ticks_checked"] == ran["ticks"] >= 1500  # + a hold ramp
