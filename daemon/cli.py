@@ -125,7 +125,7 @@ def _run(args: argparse.Namespace) -> int:
                               "must not exist (a log is never overwritten)", str(log_path))
     result = run_experiment(exp, log_path=log_path, status=False if args.no_status else None)
     if args.json:
-        print(json.dumps(_json_safe(result.summary)))
+        print(json.dumps(json_safe(result.summary)))
     else:
         print(format_summary(result.summary))
     return result.exit_code
@@ -152,14 +152,14 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
-def _json_safe(value):
+def json_safe(value):
     """NaN/inf are not JSON: they become null."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 

@@ -33,7 +33,7 @@ from daemon.control import (
 from daemon.control.compensator import JacobianCompensatorConfig
 from drivers import Driver, driver_from_config, register_backend
 from drivers.config_fields import Section
-from drivers.errors import ConfigError
+from drivers.errors import ConfigError, DriverError
 
 # The replay driver plays a log back; it reads MCAP, so it lives with the log code in the
 # daemon (drivers never import the daemon) and is registered here.
@@ -152,7 +152,43 @@ def load_experiment(path: str | Path, *, duration_s: float | None = None) -> Exp
     return parse_experiment(text, source=source, duration_s=duration_s)
 
 
-def parse_experiment(text: str, *, source: str, duration_s: float | None = None) -> Experiment:
+class UnbuiltDriver(Driver):
+    """Stands in for a driver that was not built (``build_driver=False``): replay re-runs
+    a log's chain on a machine that may not have the logged hardware. Never opened."""
+
+    type_name = "unbuilt"
+
+    def __init__(self, type_name: str) -> None:
+        super().__init__()
+        self.logged_type = type_name
+
+    @classmethod
+    def from_config(cls, section: Section) -> UnbuiltDriver:
+        return cls(str(section.raw.get("type", "?")))
+
+    def read(self, t_ns: int):  # pragma: no cover - never opened
+        raise DriverError("the driver of a replayed config is not built")
+
+    def write(self, volts: float, t_ns: int) -> None:  # pragma: no cover
+        raise DriverError("the driver of a replayed config is not built")
+
+    def describe(self) -> str:
+        return f"{self.logged_type} (not built: replaying a log)"
+
+    def _open(self) -> None:
+        raise DriverError("the driver of a replayed config is not built")
+
+    def _close(self) -> None:
+        pass
+
+    def _write_safe(self) -> None:
+        pass
+
+
+def parse_experiment(text: str, *, source: str, duration_s: float | None = None,
+                     build_driver: bool = True) -> Experiment:
+    """Validate an experiment's YAML text. With ``build_driver=False`` the driver section
+    is taken as it is (for replay on a machine without the logged hardware)."""
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -176,7 +212,8 @@ def parse_experiment(text: str, *, source: str, duration_s: float | None = None)
     compensator = parse_compensator(top.section("compensator", required=True))
     actuator = parse_actuator(top.section("actuator", required=True))
     driver_sec = top.section("driver", required=True)
-    driver = driver_from_config(driver_sec)
+    driver = driver_from_config(driver_sec) if build_driver else UnbuiltDriver.from_config(
+        driver_sec)
     safety = _parse_safety(top.section("safety", required=True), loop)
     log = _parse_log(top.section("log", required=True))
     top.done()
@@ -283,10 +320,14 @@ def _cross_check(exp: Experiment) -> None:
     if exp.actuator.max_volts > DAC_MAX_VOLTS:
         raise ConfigError(src, "actuator.max_volts",
                           f"must be <= {DAC_MAX_VOLTS:g} (the DAC's range)", exp.actuator.max_volts)
-    if isinstance(exp.compensator, JacobianCompensatorConfig) and exp.driver.rho_x() is None:
+    if (isinstance(exp.compensator, JacobianCompensatorConfig) and exp.driver.rho_x() is None
+            and not isinstance(exp.driver, UnbuiltDriver)):
         raise ConfigError(src, "compensator.type",
                           "jacobian needs a driver that knows its mechanism's Jacobian "
                           f"(driver {exp.driver.type_name!r} does not)", "jacobian")
+    check_period = getattr(exp.driver, "check_period", None)
+    if check_period is not None:  # a driver with a rate of its own (the replay driver)
+        check_period(exp.loop.period_ns, src)
     lo, hi = _reference_range(exp.trajectory)
     if lo < exp.safety.x_min_m or hi > exp.safety.x_max_m:
         raise ConfigError(src, "trajectory",

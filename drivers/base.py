@@ -23,20 +23,32 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Self
 
 from drivers.config_fields import Section
 
 
-@dataclass(slots=True, frozen=True)
 class Measurement:
-    """One sample of the rig's sensors."""
+    """One sample of the rig's sensors (a plain slots class: built every tick, so it
+    skips the dataclass machinery's cost)."""
 
-    t_ns: int          # when it was taken, on the loop's clock
-    x_m: float         # slider position from the strip encoder [m]
-    counts: int        # raw encoder counts behind x_m
-    q_rad: float = math.nan  # crank angle when the rig measures it, else NaN
+    __slots__ = ("t_ns", "x_m", "counts", "q_rad")
+
+    def __init__(self, t_ns: int, x_m: float, counts: int, q_rad: float = math.nan) -> None:
+        self.t_ns = t_ns        # when it was taken, on the loop's clock
+        self.x_m = x_m          # slider position from the strip encoder [m]
+        self.counts = counts    # raw encoder counts behind x_m
+        self.q_rad = q_rad      # crank angle when the rig measures it, else NaN
+
+    def __repr__(self) -> str:
+        return (f"Measurement(t_ns={self.t_ns}, x_m={self.x_m!r}, counts={self.counts}, "
+                f"q_rad={self.q_rad!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Measurement):
+            return NotImplemented
+        return (self.t_ns, self.counts, self.x_m, self.q_rad) == (
+            other.t_ns, other.counts, other.x_m, other.q_rad)
 
 
 class Driver(ABC):

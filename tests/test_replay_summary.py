@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from daemon.cli import _json_safe, main
+from daemon.cli import json_safe, main
 from daemon.log.record import TickFlag
 from daemon.replay.report import format_replay_summary, replay_summary
 from daemon.replay.source import open_log
@@ -147,7 +147,7 @@ def test_run_and_replay_json_agree_key_by_key(experiment_file, tmp_path, capsys,
     assert replayed["log_complete"] is True
     # and the JSON text of the common keys is identical (same float repr, NaN → null)
     common = {k: ran[k] for k in ran if k != "log_path"}
-    assert json.dumps(_json_safe({k: replayed[k] for k in common})) == json.dumps(common)
+    assert json.dumps(json_safe({k: replayed[k] for k in common})) == json.dumps(common)
 
 
 @pytest.mark.parametrize("name", ["pp", "smc_b_error", "pid"])

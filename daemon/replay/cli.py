@@ -24,7 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-from daemon.cli import _json_safe  # the JSON form `run --json` prints (NaN → null)
+from daemon.cli import json_safe  # the JSON form `run --json` prints (NaN → null)
 from daemon.replay import EXIT_OK, EXIT_USAGE, EXIT_VERIFY_DIFFERS
 from daemon.replay.source import ReplayError
 from drivers.errors import SliderctlError
@@ -51,7 +51,7 @@ def compare_main(args: argparse.Namespace) -> int:
     for e in errors:
         _err(f"compare: {e['error']}")
     if args.json:
-        print(json.dumps(_json_safe({"logs": rows, "errors": errors})))
+        print(json.dumps(json_safe({"logs": rows, "errors": errors})))
     elif rows:
         print(format_table(rows))
     return errors[0]["exit_code"] if errors else EXIT_OK
@@ -107,7 +107,7 @@ def _replay(args: argparse.Namespace) -> int:
         texts.append(f"plot         {args.plot}")
 
     if args.json:
-        print(json.dumps(_json_safe(out)))
+        print(json.dumps(json_safe(out)))
     else:
         print("\n".join(texts))
     return exit_code

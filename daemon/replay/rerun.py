@@ -161,5 +161,9 @@ def logged_experiment(log: ReplayLog):
         log_sec["dir"] = tempfile.gettempdir()
         text = yaml.safe_dump(raw, sort_keys=False)  # floats dump as repr: exact
     duration_s = log.duration_s() if log.resolved else None
+    # the logged hardware need not exist here: build the driver only when the chain
+    # needs it (the jacobian compensator takes the mechanism's ρx(q) from it)
+    compensator = raw.get("compensator") if isinstance(raw, dict) else None
+    needs_driver = isinstance(compensator, dict) and compensator.get("type") == "jacobian"
     return parse_experiment(text, source=f"{log.path.name} (logged config)",
-                            duration_s=duration_s)
+                            duration_s=duration_s, build_driver=needs_driver)
