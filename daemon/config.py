@@ -98,6 +98,7 @@ class SafetyConfig:
 
 @dataclass(frozen=True)
 class LogConfig:
+    enabled: bool               # false: no log at all (overhead measurements, dry runs)
     dir: Path
     flush_s: float
     on_failure: str             # "stop" | "continue"
@@ -299,12 +300,16 @@ def _parse_safety(sec: Section, loop: LoopConfig) -> SafetyConfig:
 
 
 def _parse_log(sec: Section) -> LogConfig:
-    directory = Path(sec.str("dir")).expanduser()
-    if not directory.is_dir():
+    enabled = sec.bool("enabled", True)
+    directory = Path(sec.str("dir") if enabled else sec.str("dir", ".")).expanduser()
+    if not enabled:
+        pass  # nothing is written: the directory is not checked
+    elif not directory.is_dir():
         raise sec.error("dir", "must be an existing directory", str(directory))
-    if not os.access(directory, os.W_OK | os.X_OK):
+    elif not os.access(directory, os.W_OK | os.X_OK):
         raise sec.error("dir", "must be a directory this user can write", str(directory))
     cfg = LogConfig(
+        enabled=enabled,
         dir=directory,
         flush_s=sec.float("flush_s", 1.0, gt=0.0, le=60.0),
         on_failure=sec.choice("on_failure", ("stop", "continue"), "stop"),

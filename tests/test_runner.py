@@ -158,3 +158,12 @@ def test_logged_chain_recomputes(experiment_file):
     assert np.array_equal(t["volts"], np.clip(t["tau"], -10, 10))
     assert np.allclose(t["e"], t["r"] - t["x_hat"], atol=0.0)
     assert not math.isnan(result.summary["rms_error_m"])
+
+
+def test_logging_off_runs_the_same_loop(experiment_file):
+    """log.enabled: false drives the same chain (identical commands) and writes nothing."""
+    on_exp, on = _run(experiment_file)
+    off_exp, off = _run(experiment_file, {"log": {"enabled": False}})
+    assert off.summary["log_path"] == "" and off.exit_code == 0
+    assert off.summary["rms_error_m"] == on.summary["rms_error_m"]
+    assert off_exp.driver.writes == on_exp.driver.writes

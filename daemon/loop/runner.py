@@ -41,6 +41,7 @@ from daemon.chain import ControlChain
 from daemon.config import Experiment
 from daemon.control import HoldRamp, build_trajectory
 from daemon.log import RunLog
+from daemon.log.null_log import NullRunLog
 from daemon.log.record import Level, TickFlag
 from daemon.loop.clock import MonotonicClock, SimClock
 from daemon.loop.columns import TickColumns
@@ -126,19 +127,11 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
         status = sys.stderr.isatty()
 
     start_wall_ns = time.time_ns()
-    runlog = RunLog.start(
-        log_path,
-        metadata=_metadata(exp, start_wall_ns),
-        yaml_text=exp.yaml_text,
-        yaml_name=exp.source,
-        start_wall_ns=start_wall_ns,
-        period_ns=period_ns,
-        ring_ticks=exp.log.ring_ticks,
-        flush_s=exp.log.flush_s,
-        block_when_full=not loop_cfg.realtime,
-        status_interval_s=1.0 if status else 0.0,
-        status_stream_tty=sys.stderr.isatty(),
-    )
+    if not exp.log.enabled:
+        runlog = NullRunLog()
+        facts.log_path = ""
+    else:
+        runlog = _start_log(exp, log_path, start_wall_ns, status)
     old_handlers = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     realtime_applied = False
     gc_pause = GcPause()
@@ -224,6 +217,23 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
             signal.signal(s, h)
         notify.stopping()
     return _finish(exp, facts, columns, runlog)
+
+
+def _start_log(exp: Experiment, log_path: Path, start_wall_ns: int, status: bool) -> RunLog:
+    """The logger process starts before anything real-time (it inherits the affinity)."""
+    return RunLog.start(
+        log_path,
+        metadata=_metadata(exp, start_wall_ns),
+        yaml_text=exp.yaml_text,
+        yaml_name=exp.source,
+        start_wall_ns=start_wall_ns,
+        period_ns=exp.loop.period_ns,
+        ring_ticks=exp.log.ring_ticks,
+        flush_s=exp.log.flush_s,
+        block_when_full=not exp.loop.realtime,
+        status_interval_s=1.0 if status else 0.0,
+        status_stream_tty=sys.stderr.isatty(),
+    )
 
 
 def _tick_loop(exp, facts, driver, trajectory, chain, safety, runlog, columns, clock,
