@@ -47,6 +47,7 @@ class RunFacts:
     realtime: list[dict] = field(default_factory=list)
     gc_collections: int = 0
     state: str = "stopped"
+    clock: str = ""                    # "simulated" (loop.realtime false) or "monotonic"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -97,6 +98,7 @@ def summarize(
         "faults": facts.faults,
         "realtime": facts.realtime,
         "gc_collections": facts.gc_collections,
+        "clock": facts.clock,
         "exit_reason": facts.exit_reason,
         "exit_code": facts.exit_code,
         "log_path": facts.log_path,
@@ -132,7 +134,8 @@ def format_summary(s: dict) -> str:
         f"saturated    {s['saturated_ticks']} ticks"
         + (f"   compensator floor {s['comp_floor_ticks']} ticks" if s["comp_floor_ticks"] else ""),
         f"overruns     {s['overruns']}   skipped ticks {s['skipped_ticks']}",
-        f"wake         {pct(s['wake_latency_us'])}",
+        f"wake         {pct(s['wake_latency_us'])}" if s.get("clock") != "simulated"
+        else "wake         n/a (simulated time: no clock to wake on)",
         f"compute      {pct(s['compute_us'])}",
         f"log          {s['log_path']}   dropped records {s['dropped_log_records']}"
         + (f"   LOGGER FAILED: {s['log_failure']}" if s["log_failure"] else ""),

@@ -121,6 +121,7 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
         period_s=period_ns * 1e-9,
         reference_period_s=None,
         duration_s=exp.experiment.duration_s,
+        clock="monotonic" if loop_cfg.realtime else "simulated",
     )
     columns = TickColumns()
     if status is None:
