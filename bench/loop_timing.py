@@ -55,7 +55,7 @@ RESULTS = REPO / "bench" / "results"
 BUILD = REPO / "bench" / "build"
 BASE_CONFIG = REPO / "config" / "whitworth_pp.yaml"
 RATES_HZ = (1000, 2000, 5000, 10000)
-CASES = ("sliderctl", "py_deadline", "c_abstime", "py_naive", "osl_srt")
+CASES = ("sliderctl", "sliderctl_nolog", "py_deadline", "c_abstime", "py_naive", "osl_srt")
 NORMAL_USER_CASES = ("sliderctl", "py_deadline", "c_abstime")
 
 
@@ -323,7 +323,10 @@ def sliderctl_unavailable() -> str | None:
     return None
 
 
-def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict:
+def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path,
+                  logging: bool = True) -> dict:
+    """The whole daemon; ``logging=False`` runs it with ``log.enabled: false`` (the same
+    loop without the logger process and the ring pushes), for the logging-cost row."""
     import copy
 
     import yaml
@@ -334,14 +337,18 @@ def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict
                    "spin_us": args.spin_us or default_spin_us(rate), "priority": prio,
                    "cpu": cpu, "lock_memory": lock, "require_realtime": False,
                    "max_consecutive_overruns": 1_000_000}
-    run_dir = tmp / f"sliderctl_{rate}_{int(rt)}"
+    drv = raw.get("driver", {})
+    if drv.get("type") == "loopback":  # the plant must step at least once per tick
+        drv["substep_s"] = min(float(drv.get("substep_s", 5e-4)), 1.0 / rate)
+    run_dir = tmp / f"sliderctl_{rate}_{int(rt)}_{int(logging)}"
     run_dir.mkdir()
     raw.setdefault("log", {})["dir"] = str(run_dir)
+    raw["log"]["enabled"] = logging
     cfg = run_dir / "bench.yaml"
     cfg.write_text(yaml.safe_dump(raw, sort_keys=False))
     log_path = run_dir / "run.mcap"
     cmd = [sys.executable, "-m", "daemon", "run", str(cfg), "--duration", str(duration),
-           "--log", str(log_path), "--json", "--no-status"]
+           "--json", "--no-status"] + (["--log", str(log_path)] if logging else [])
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=duration * 3 + 120,
                          cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
     try:
@@ -355,6 +362,9 @@ def run_sliderctl(rate: int, duration: float, rt: bool, args, tmp: Path) -> dict
            "dropped_log_records": summary.get("dropped_log_records"),
            "exit_code": summary.get("exit_code"), "exit_reason": summary.get("exit_reason"),
            "realtime": summary.get("realtime")}
+    if not logging:
+        row["drift_us"] = None
+        return row
     try:  # drift and period error from the log's own tick records
         from daemon.log.reader import read_log
 
@@ -415,7 +425,8 @@ def main(argv: list[str] | None = None) -> int:
     binary = build_c_loop()
     probe_s = 1.0 if duration < 10 else 3.0
     noise = {"before": probe_noise(binary, probe_s, args)}
-    why_not_sliderctl = sliderctl_unavailable() if "sliderctl" in cases else None
+    why_not_sliderctl = sliderctl_unavailable() if {"sliderctl", "sliderctl_nolog"} & set(
+        cases) else None
     rows = []
     with tempfile.TemporaryDirectory(prefix="loop_timing_") as tmp_name:
         tmp = Path(tmp_name)
@@ -429,14 +440,15 @@ def main(argv: list[str] | None = None) -> int:
                            else "SCHED_OTHER (normal user)",
                            "realtime_requested": rt,
                            "spin_us": (args.spin_us or default_spin_us(rate))
-                           if case in ("sliderctl", "py_deadline") else None,
+                           if case in ("sliderctl", "sliderctl_nolog", "py_deadline") else None,
                            "duration_s": duration}
                     if case == "c_abstime":
                         row.update(run_c(binary, rate, duration, rt, args, tmp)
                                    if isinstance(binary, Path) else {"error": binary})
-                    elif case == "sliderctl":
+                    elif case in ("sliderctl", "sliderctl_nolog"):
                         row.update({"error": why_not_sliderctl} if why_not_sliderctl
-                                   else run_sliderctl(rate, duration, rt, args, tmp))
+                                   else run_sliderctl(rate, duration, rt, args, tmp,
+                                                      logging=case == "sliderctl"))
                     else:
                         row.update(run_py(case, rate, duration, rt, args, tmp))
                     print(format_row(row), flush=True)
@@ -528,6 +540,15 @@ def check_targets(rows: list[dict]) -> list[dict]:
                         + (" (goal)" if rate == 10000 else ""),
                         "value": str(loop.get("overruns")),
                         "met": loop.get("overruns") == 0})
+        nolog = find("sliderctl_nolog", rate, True)
+        if name == "sliderctl" and nolog is not None:
+            on, off = wake.get("p99", math.inf), (nolog.get("wake_latency_us") or {}).get(
+                "p99", math.nan)
+            out.append({"target": f"{rate // 1000} kHz FIFO: wake p99 with logging within "
+                        "10 % of without (same run)",
+                        "value": f"{on:.1f} vs {off:.1f} µs; dropped records "
+                                 f"{loop.get('dropped_log_records')}",
+                        "met": on <= 1.1 * off and loop.get("dropped_log_records") == 0})
         normal = find(name, rate, False)
         if normal is not None and normal.get("drift_trend_us") is not None:
             out.append({"target": f"{rate // 1000} kHz normal user: {name} keeps its grid "

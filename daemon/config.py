@@ -330,6 +330,12 @@ def _cross_check(exp: Experiment) -> None:
         raise ConfigError(src, "compensator.type",
                           "jacobian needs a driver that knows its mechanism's Jacobian "
                           f"(driver {exp.driver.type_name!r} does not)", "jacobian")
+    substep_ns = getattr(exp.driver, "substep_ns", None)
+    if substep_ns is not None and substep_ns > exp.loop.period_ns:
+        # a simulated plant stepping slower than the loop would hand it staircase samples
+        raise ConfigError(src, "driver.substep_s",
+                          f"must be <= the loop period ({exp.loop.period_s:g} s at "
+                          f"{exp.loop.rate_hz:g} Hz)", substep_ns * 1e-9)
     check_period = getattr(exp.driver, "check_period", None)
     if check_period is not None:  # a driver with a rate of its own (the replay driver)
         check_period(exp.loop.period_ns, src)

@@ -34,6 +34,11 @@ BAD_CONFIGS = [
     ({"surprise": 1}, "surprise: unknown key"),
 ]
 
+LOOPBACK_BAD = [
+    ({"loop": {"rate_hz": 10000}},
+     "driver.substep_s: must be <= the loop period (0.0001 s at 10000 Hz), got 0.0005"),
+]
+
 
 def _known_prefix(message: str) -> str:
     return message.split(" (known here")[0]
@@ -65,6 +70,21 @@ def test_bad_config_drives_nothing(experiment_file, monkeypatch):
     path = experiment_file({"log": {"dir": "/nonexistent/dir"}})
     assert main(["run", str(path)]) == 2
     assert opened == []
+
+
+@pytest.mark.parametrize("changes, expected", LOOPBACK_BAD)
+def test_bad_shipped_variants(tmp_path, changes, expected):
+    """Cross-section checks on a shipped experiment."""
+    import yaml
+    from conftest import REPO, deep_update
+
+    raw = yaml.safe_load((REPO / "config" / "whitworth_pp.yaml").read_text())
+    raw = deep_update(raw, {"log": {"dir": str(tmp_path)}, **changes})
+    path = tmp_path / "exp.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    assert str(info.value) == "exp.yaml: " + expected
 
 
 def test_not_yaml(tmp_path):

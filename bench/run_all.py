@@ -1,0 +1,40 @@
+"""Run every benchmark in turn (``make bench``); ``--quick`` passes ``--quick`` to those
+that have it. Each writes its own bench/results/<name>.json and .md."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+#: (script, takes --quick)
+BENCHES = (
+    ("plant.py", False),
+    ("controller_cost.py", False),
+    ("paper_runs.py", False),
+    ("logger.py", True),
+    ("replay.py", False),
+    ("loop_timing.py", True),   # last: the longest, and the most sensitive to load
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true")
+    args = p.parse_args(argv)
+    failed = []
+    for script, has_quick in BENCHES:
+        cmd = [sys.executable, str(HERE / script)] + (["--quick"] if args.quick and has_quick
+                                                      else [])
+        print(f"== {' '.join(cmd[1:])}", flush=True)
+        if subprocess.run(cmd).returncode != 0:
+            failed.append(script)
+    if failed:
+        print("failed: " + ", ".join(failed), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
