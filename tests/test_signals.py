@@ -124,3 +124,55 @@ def test_sd_notify_from_a_real_run(experiment_file, tmp_path):
     # no gap between pings as long as half the interval (bar scheduling noise: 0.75)
     assert len(pings) >= 20
     assert max(np.diff(pings)) < 0.75 * watchdog_usec * 1e-6
+
+
+def _children(pid: int) -> list[int]:
+    text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    return [int(p) for p in text.split()]
+
+
+def test_sigkill_of_the_loop_leaves_a_complete_log(experiment_file, tmp_path):
+    """The logger finishes the file when the loop's process is gone: summary, footer,
+    valid CRCs, and every tick up to the kill, contiguous."""
+    from daemon.log.mcap_check import check_mcap
+
+    proc, log = _start(experiment_file, tmp_path, "zero")
+    _wait_running(proc, log)
+    logger = _children(proc.pid)
+    proc.kill()
+    proc.wait(timeout=10)
+    for pid in logger:  # the logger notices within its poll interval and finishes
+        deadline = time.monotonic() + 20
+        while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+    report = check_mcap(log)
+    assert report.ok and report.complete, report.problems
+    ticks = read_log(log).ticks
+    assert ticks.size > 300
+    assert np.array_equal(np.diff(ticks["k"]) >= 1, np.ones(ticks.size - 1, bool))
+    assert read_log(log).complete
+
+
+def test_sigkill_of_the_logger_stops_the_run_safely(experiment_file, tmp_path):
+    """log.on_failure: stop (the default): the loop sees the dead logger, stops with the
+    safe output and exit 3 (fault log_failure); the file holds every tick up to the last
+    flush and replay reads it, saying it is truncated."""
+    proc, log = _start(experiment_file, tmp_path, "zero")
+    _wait_running(proc, log)
+    time.sleep(1.2)  # past one flush (log.flush_s = 1)
+    for pid in _children(proc.pid):
+        os.kill(pid, signal.SIGKILL)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 3, err
+    summary = json.loads(out)
+    assert summary["faults"][0]["code"] == "log_failure"
+    assert summary["log_failure"]
+    contents = read_log(log)
+    assert not contents.complete and "truncated" in contents.note
+    # everything up to the last flush (log.flush_s = 1 s): at least that first second
+    assert 900 <= contents.ticks.size <= summary["ticks"]
+    assert np.array_equal(contents.ticks["k"], np.arange(contents.ticks.size))
+    replay = subprocess.run([sys.executable, "-m", "daemon", "replay", str(log), "--json"],
+                            capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert replay.returncode == 0, replay.stderr
+    assert "truncated" in replay.stderr
