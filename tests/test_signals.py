@@ -75,7 +75,7 @@ def test_signal_stops_cleanly(experiment_file, tmp_path, sig, code, policy):
     assert contents.complete
     ticks = contents.ticks
     assert ticks.size == summary["ticks"]
-    assert np.array_equal(ticks["k"], np.arange(ticks.size)) or summary["skipped_ticks"] > 0
+    _assert_no_record_lost(ticks)
     # the last tick written is the safe output
     assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT and ticks["volts"][-1] == 0.0
     if policy == "hold":
@@ -126,6 +126,14 @@ def test_sd_notify_from_a_real_run(experiment_file, tmp_path):
     assert max(np.diff(pings)) < 0.75 * watchdog_usec * 1e-6
 
 
+def _assert_no_record_lost(ticks) -> None:
+    """Tick indices only ever skip where the loop skipped ticks (an overrun on this noisy
+    machine), and such a record says so: nothing between the first and last was lost."""
+    gaps = np.flatnonzero(np.diff(ticks["k"]) != 1) + 1
+    assert ticks["k"][0] == 0 and np.all(np.diff(ticks["k"]) >= 1)
+    assert np.all(ticks["flags"][gaps] & TickFlag.SKIPPED_BEFORE)
+
+
 def _children(pid: int) -> list[int]:
     text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
     return [int(p) for p in text.split()]
@@ -149,7 +157,7 @@ def test_sigkill_of_the_loop_leaves_a_complete_log(experiment_file, tmp_path):
     assert report.ok and report.complete, report.problems
     ticks = read_log(log).ticks
     assert ticks.size > 300
-    assert np.array_equal(np.diff(ticks["k"]) >= 1, np.ones(ticks.size - 1, bool))
+    _assert_no_record_lost(ticks)
     assert read_log(log).complete
 
 
@@ -171,7 +179,7 @@ def test_sigkill_of_the_logger_stops_the_run_safely(experiment_file, tmp_path):
     assert not contents.complete and "truncated" in contents.note
     # everything up to the last flush (log.flush_s = 1 s): at least that first second
     assert 900 <= contents.ticks.size <= summary["ticks"]
-    assert np.array_equal(contents.ticks["k"], np.arange(contents.ticks.size))
+    _assert_no_record_lost(contents.ticks)
     replay = subprocess.run([sys.executable, "-m", "daemon", "replay", str(log), "--json"],
                             capture_output=True, text=True, cwd=REPO, timeout=60)
     assert replay.returncode == 0, replay.stderr
