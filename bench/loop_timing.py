@@ -2,9 +2,9 @@
 
 At 1, 2, 5 and 10 kHz, each case in its own subprocess, for 30 s (``--quick``: 3 s):
 
-- ``sliderctl``      the whole daemon: ``sliderctl run --json`` on the loopback rig with
-                     the PP controller and logging on (needs config/whitworth_pp.yaml
-                     and the loopback driver; skipped, and said, until they exist)
+- ``sliderctl``      the whole daemon: ``sliderctl run --json`` of config/whitworth_pp.yaml
+                     (``--base-config``) on the loopback rig, logging on
+- ``sliderctl_nolog`` the same with ``log.enabled: false``: what logging costs the loop
 - ``py_deadline``    a bare Python loop: DeadlineScheduler + MonotonicClock (spin tail)
                      + apply_realtime + GcPause, running a synthetic tick (PP law, plant
                      step, packing a tick record)
@@ -281,34 +281,12 @@ def run_py(case: str, rate: int, duration: float, rt: bool, args, tmp: Path) -> 
     return row
 
 
-#: used while config/whitworth_pp.yaml does not exist: the loopback rig's linear slider
-#: (m = 1 kg, ÿ = volts) under the paper's pole placement (ωn² = 400, ξ = 1)
-FALLBACK_EXPERIMENT: dict = {
-    "experiment": {"name": "bench_loopback_pp", "duration_s": 30.0},
-    "loop": {"rate_hz": 1000, "realtime": True},
-    "slider": {"mass_kg": 1.0, "gravity": False},
-    "trajectory": {"type": "sine", "offset_m": 0.0, "amplitude_m": 0.01,
-                   "frequency_hz": 1.0, "blend_s": 0.2},
-    "estimator": {"type": "finite_difference"},
-    "controller": {"type": "pole_placement", "wn2": 400.0, "zeta": 1.0},
-    "compensator": {"type": "constant", "rho_hat_m_per_rad": 1.0},
-    "actuator": {"newton_metres_per_volt": 1.0, "max_volts": 10.0},
-    "driver": {"type": "loopback", "mechanism": "linear", "linear": {"a": 0.0, "b": 1.0}},
-    "safety": {"x_min_m": -0.1, "x_max_m": 0.1, "max_following_error_m": 0.02,
-               "max_velocity_m_s": 1.0},
-    "log": {"dir": "."},
-}
-
-
 def base_experiment(path: Path) -> tuple[dict, str]:
     """The experiment the sliderctl rows run, and a name for the report."""
     import yaml
 
-    if path.exists():
-        return yaml.safe_load(path.read_text()), str(path.relative_to(REPO)
-                                                     if path.is_relative_to(REPO) else path)
-    return FALLBACK_EXPERIMENT, f"the bench's built-in loopback PP experiment ({path.name} " \
-        "does not exist yet)"
+    name = str(path.relative_to(REPO) if path.is_relative_to(REPO) else path)
+    return yaml.safe_load(path.read_text()), name
 
 
 def sliderctl_unavailable() -> str | None:
