@@ -16,6 +16,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -241,8 +242,15 @@ def parse_experiment(text: str, *, source: str, duration_s: float | None = None,
 
 
 # -- sections owned here -------------------------------------------------------------
+#: experiment names become log file names
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
 def _parse_experiment_section(sec: Section) -> ExperimentSection:
     name = sec.str("name")
+    if not _NAME.fullmatch(name):
+        raise sec.error("name", "must be a file-name-safe word (letters, digits, '.', '_', "
+                        "'-'; it names the log file)", name)
     duration_s = sec.float("duration_s", gt=0.0)
     sec.done()
     return ExperimentSection(name=name, duration_s=duration_s)
@@ -313,7 +321,7 @@ def _parse_log(sec: Section) -> LogConfig:
         dir=directory,
         flush_s=sec.float("flush_s", 1.0, gt=0.0, le=60.0),
         on_failure=sec.choice("on_failure", ("stop", "continue"), "stop"),
-        ring_ticks=sec.int("ring_ticks", 65536, ge=1024),
+        ring_ticks=sec.int("ring_ticks", 65536, ge=1024, le=1 << 24),  # ≤ 2.5 GB of ring
     )
     sec.done()
     return cfg
@@ -330,12 +338,18 @@ def _cross_check(exp: Experiment) -> None:
         raise ConfigError(src, "compensator.type",
                           "jacobian needs a driver that knows its mechanism's Jacobian "
                           f"(driver {exp.driver.type_name!r} does not)", "jacobian")
+    if round(exp.experiment.duration_s * exp.loop.rate_hz) < 1:
+        raise ConfigError(src, "experiment.duration_s",
+                          f"must be at least one tick ({exp.loop.period_s:g} s)",
+                          exp.experiment.duration_s)
     substep_ns = getattr(exp.driver, "substep_ns", None)
-    if substep_ns is not None and substep_ns > exp.loop.period_ns:
-        # a simulated plant stepping slower than the loop would hand it staircase samples
+    if substep_ns is not None and (substep_ns > exp.loop.period_ns
+                                   or exp.loop.period_ns % substep_ns):
+        # a simulated plant must step a whole number of times per tick: slower, it hands
+        # the loop staircase samples; off the grid, simulated time is no longer exact
         raise ConfigError(src, "driver.substep_s",
-                          f"must be <= the loop period ({exp.loop.period_s:g} s at "
-                          f"{exp.loop.rate_hz:g} Hz)", substep_ns * 1e-9)
+                          f"must divide the loop period ({exp.loop.period_s:g} s at "
+                          f"{exp.loop.rate_hz:g} Hz)", substep_ns / 1e9)
     check_period = getattr(exp.driver, "check_period", None)
     if check_period is not None:  # a driver with a rate of its own (the replay driver)
         check_period(exp.loop.period_ns, src)

@@ -73,7 +73,10 @@ class Section:
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(name, "must be a number", value)
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an int beyond float range (YAML allows 1e400 as an int)
+            raise self.error(name, "must be finite", value) from None
         if not math.isfinite(value):
             raise self.error(name, "must be finite", value)
         _check_bounds(self, name, value, gt, ge, lt, le)
@@ -126,9 +129,13 @@ class Section:
         for i, item in enumerate(value):
             if isinstance(item, bool) or not isinstance(item, (int, float)):
                 raise self.error(f"{name}[{i}]", "must be a number", item)
+            try:
+                item = float(item)
+            except OverflowError:
+                raise self.error(f"{name}[{i}]", "must be finite", item) from None
             if not math.isfinite(item):
                 raise self.error(f"{name}[{i}]", "must be finite", item)
-            out.append(float(item))
+            out.append(item)
         if length is not None and len(out) != length:
             raise self.error(name, f"must have {length} entries", value)
         return tuple(out)
@@ -151,10 +158,14 @@ class Section:
 
 def _check_bounds(sec: Section, name: str, value: float, gt, ge, lt, le) -> None:
     if gt is not None and not value > gt:
-        raise sec.error(name, f"must be > {gt:g}", value)
+        raise sec.error(name, f"must be > {_num(gt)}", value)
     if ge is not None and not value >= ge:
-        raise sec.error(name, f"must be >= {ge:g}", value)
+        raise sec.error(name, f"must be >= {_num(ge)}", value)
     if lt is not None and not value < lt:
-        raise sec.error(name, f"must be < {lt:g}", value)
+        raise sec.error(name, f"must be < {_num(lt)}", value)
     if le is not None and not value <= le:
-        raise sec.error(name, f"must be <= {le:g}", value)
+        raise sec.error(name, f"must be <= {_num(le)}", value)
+
+
+def _num(bound: float) -> str:
+    return str(bound) if isinstance(bound, int) else f"{bound:g}"

@@ -8,6 +8,8 @@ written volts (so an ideal chain sees exactly the design model when gain = bÂ·NÂ
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 
 from drivers.base import Driver, Measurement
@@ -38,7 +40,7 @@ class FakeDriver(Driver):
             accel_m_s2=section.float("accel_m_s2", 0.0),
             counts_per_m=section.float("counts_per_m", 0.0, ge=0.0),
             fault=section.choice("fault", ("none", "read_error", "write_error", "nan",
-                                           "jump", "slow", "exception"), "none"),
+                                           "jump", "slow", "exception", "sigterm"), "none"),
             fault_tick=section.int("fault_tick", -1),
             slow_ms=section.float("slow_ms", 0.0, ge=0.0),
         )
@@ -79,6 +81,8 @@ class FakeDriver(Driver):
                 return Measurement(t_ns, self.x + 0.05, 0)
             if self.fault == "exception":
                 raise RuntimeError("fake: unexpected bug (injected)")
+            if self.fault == "sigterm":  # as if systemd stopped the unit right now
+                os.kill(os.getpid(), signal.SIGTERM)
         if self.fault == "slow" and tick >= self.fault_tick >= 0:
             time.sleep(self.slow_ms * 1e-3)
         if self.counts_per_m:

@@ -32,11 +32,18 @@ BAD_CONFIGS = [
     ({"log": {"dir": "/nonexistent/dir"}},
      "log.dir: must be an existing directory, got '/nonexistent/dir'"),
     ({"surprise": 1}, "surprise: unknown key"),
+    ({"loop": {"rate_hz": 10**400}}, "loop.rate_hz: must be finite, got 1000000000"),
+    ({"experiment": {"name": "a/b"}}, "experiment.name: must be a file-name-safe word"),
+    ({"experiment": {"duration_s": 1e-9}},
+     "experiment.duration_s: must be at least one tick (0.001 s), got 1e-09"),
+    ({"log": {"ring_ticks": 10**13}}, "log.ring_ticks: must be <= 16777216, got 10000000000000"),
 ]
 
 LOOPBACK_BAD = [
     ({"loop": {"rate_hz": 10000}},
-     "driver.substep_s: must be <= the loop period (0.0001 s at 10000 Hz), got 0.0005"),
+     "driver.substep_s: must divide the loop period (0.0001 s at 10000 Hz), got 0.0005"),
+    ({"driver": {"substep_s": 0.0003}},
+     "driver.substep_s: must divide the loop period (0.001 s at 1000 Hz), got 0.0003"),
 ]
 
 

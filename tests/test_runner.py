@@ -87,16 +87,18 @@ def test_following_error_fault_with_hold_policy(experiment_file):
     """A policy fault under `hold` ramps the reference to rest from where the slider is,
     holds, then zero; the run stops with exit 3 and the cause named."""
     exp, result = _run(experiment_file, {
-        "driver": {"accel_m_s2": 30.0},  # unmodelled: e → −30/400 = −75 mm
+        "driver": {"accel_m_s2": 5.0},  # unmodelled: e → −5/400 = −12.5 mm
         "safety": {"stop_policy": "hold", "hold_s": 0.2, "max_following_error_m": 0.01},
     })
     s = result.summary
     assert result.exit_code == 3 and s["faults"][0]["code"] == "following_error"
     ticks = _ticks(result)
     stopping = (ticks["flags"] & TickFlag.STOPPING) != 0
-    assert stopping.any()
-    # the following error trips again during the hold: that one stops with zero at once
-    assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT
+    # the error persists during the hold (5 m/s² unmodelled): recorded once, but the
+    # hold still runs its course — cutting it short is what drops a vertical slider
+    assert stopping.sum() >= 200
+    assert [f["code"] for f in s["faults"]] == ["following_error"]
+    assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT and ticks["volts"][-1] == 0.0
 
 
 def test_hold_vs_zero_on_completion(experiment_file):
@@ -167,3 +169,41 @@ def test_logging_off_runs_the_same_loop(experiment_file):
     assert off.summary["log_path"] == "" and off.exit_code == 0
     assert off.summary["rms_error_m"] == on.summary["rms_error_m"]
     assert off_exp.driver.writes == on_exp.driver.writes
+
+
+def test_a_signal_during_a_faults_hold_keeps_the_fault(experiment_file):
+    """fault → hold → SIGTERM: the exit stays the fault's (3, not 143: systemd counts
+    143 as success), and the first signal does not cut the hold short."""
+    exp, result = _run(experiment_file, {
+        "driver": {"accel_m_s2": 5.0, "fault": "sigterm", "fault_tick": 60},
+        "safety": {"stop_policy": "hold", "hold_s": 0.5, "max_following_error_m": 0.01},
+    })
+    s = result.summary
+    assert result.exit_code == 3 and s["exit_reason"] == "fault: following_error"
+    ticks = _ticks(result)
+    assert ticks["k"][-1] > 60 + 400          # the hold ran on after the signal
+    assert exp.driver.volts == 0.0
+
+
+def test_a_signal_alone_exits_143_after_the_hold(experiment_file):
+    exp, result = _run(experiment_file, {
+        "driver": {"fault": "sigterm", "fault_tick": 100},
+        "safety": {"stop_policy": "hold", "hold_s": 0.2},
+    })
+    assert result.exit_code == 143 and result.summary["exit_reason"] == "signal: SIGTERM"
+    ticks = _ticks(result)
+    assert np.all(ticks["flags"][ticks["k"] > 101] & TickFlag.STOPPING)
+    assert int(ticks["flags"][-1]) & TickFlag.SAFE_OUTPUT
+
+
+def test_hold_ramp_comes_to_rest_inside_the_soft_limits(experiment_file):
+    """Stopping fast near a limit: the ramp brakes harder rather than overshoot it."""
+    _, result = _run(experiment_file, {
+        "trajectory": {"amplitude_m": 0.09},          # at t = 0.5 s: r = 0, ṙ = −0.57 m/s
+        "safety": {"stop_policy": "hold", "hold_s": 0.2, "hold_decel_m_s2": 0.5},
+        "driver": {"fault": "sigterm", "fault_tick": 500},
+    })
+    ticks = _ticks(result)
+    rest = ticks[(ticks["flags"] & TickFlag.STOPPING) != 0]["r"]
+    assert -0.1 <= rest.min() and rest.max() <= 0.1
+    assert result.exit_code == 143
