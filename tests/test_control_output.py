@@ -63,7 +63,8 @@ def test_jacobian_multiply_and_missing_angle():
     assert comp.torque(2.0, 0.0) == pytest.approx(0.2)
     assert comp.force(0.2, 0.0) == pytest.approx(2.0)
     # no crank angle → no Jacobian → no torque, flagged
-    assert comp.torque(2.0, math.nan) == 0.0 and comp.floored
+    # no angle: NaN torque, so the loop's safety check stops the run (never silent zero)
+    assert math.isnan(comp.torque(2.0, math.nan)) and comp.floored
     assert comp.force(1.0, math.nan) == 0.0
 
 
@@ -83,7 +84,8 @@ def test_actuator_scales_clips_flags_and_inverts():
     assert act.volts(1.0) == 8.0 and act.saturated
     assert act.volts(-1.0) == -8.0 and act.saturated
     assert act.volts(-0.1) == pytest.approx(-2.0) and not act.saturated
-    assert act.volts(math.nan) == 0.0 and act.saturated  # never NaN to the hardware
+    # NaN is passed on for the safety check to fault on; it is not a saturation
+    assert math.isnan(act.volts(math.nan)) and not act.saturated
     assert act.torque(act.volts(1.0)) == pytest.approx(0.4)  # what was really applied
 
 

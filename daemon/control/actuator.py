@@ -5,8 +5,9 @@
 ``newton_metres_per_volt`` lumps the amplifier's transconductance, the motor's torque
 constant and the gearing (> 0; reverse polarity belongs in the wiring or the driver).
 ``max_volts`` ≤ 10 (the Sensoray 626 DAC range); DAC quantisation is the driver's.
-``saturated`` says whether the last :meth:`Actuator.volts` clipped; a NaN torque writes
-0 V and counts as saturated (never NaN to the hardware). :meth:`Actuator.torque` is the
+``saturated`` says whether the last :meth:`Actuator.volts` clipped. A NaN torque gives
+NaN volts — not a saturation: the loop's safety check faults on it
+(``non_finite_command``) and writes the safe output instead. :meth:`Actuator.torque` is the
 inverse map of a written voltage, used to feed the applied force back to the observer.
 
 Config::
@@ -58,9 +59,7 @@ class Actuator:
         if v < -limit:
             self.saturated = True
             return -limit
-        if v != v:
-            self.saturated = True
-            return 0.0
+        # NaN passes through (not saturation): the safety check faults on it
         self.saturated = False
         return v
 

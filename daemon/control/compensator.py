@@ -10,7 +10,8 @@ The slider force and the crank torque are related through ``ρx = dx/dq`` [m/rad
   driver (a callable ``q_rad ↦ dx/dq``), floored at ``|ρ| ≥ min_abs_rho`` [m/rad]
   keeping its sign (``ρx = 0`` at the stroke ends would make ``u/ρx`` unbounded); the
   ``floored`` attribute says whether the floor was hit (TickFlag.COMP_FLOOR). A
-  non-finite ``ρx(q)`` (no crank angle, ``q = NaN``) gives ``τ = 0`` and ``floored``.
+  non-finite ``ρx(q)`` (no crank angle, ``q = NaN``) gives ``τ = NaN``, which the
+  safety check turns into a ``non_finite_command`` fault (torque cut at once).
 - ``none``: ``τ = u`` (the PID experiment: its output is already the volts).
 
 Which mass the controller must be designed for depends on the mapping: see
@@ -138,8 +139,8 @@ class JacobianCompensator:
         rho, self.floored = self._rho(q_rad)
         self.rho_m_per_rad = rho
         self._q_last = q_rad
-        if rho != rho:
-            return 0.0
+        # no Jacobian (q unknown or NaN): the torque is NaN too, so the safety check
+        # stops the run (non_finite_command) instead of commanding zero torque forever
         return u_n / rho if self._divide else u_n * rho
 
     def force(self, tau_nm: float, q_rad: float) -> float:
