@@ -16,6 +16,17 @@ from drivers.base import Driver, Measurement
 from drivers.config_fields import Section
 from drivers.errors import DriverError
 
+_TESTS = os.path.dirname(os.path.abspath(__file__))
+
+#: ``python -c CLI_WITH_FAKE_DRIVER run ...``: the CLI in a subprocess, with this
+#: module's driver registered as ``driver: {type: fake}``
+CLI_WITH_FAKE_DRIVER = (
+    f"import sys; sys.path[:0] = [{os.path.dirname(_TESTS)!r}, {_TESTS!r}];"
+    "from drivers import register_backend;"
+    "register_backend('fake', 'fakes', 'FakeDriver');"
+    "from daemon.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
 
 class FakeDriver(Driver):
     type_name = "fake"

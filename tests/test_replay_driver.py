@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from fakes import CLI_WITH_FAKE_DRIVER
 
 import daemon.config  # noqa: F401  (registers driver type "replay")
 from daemon.log.reader import read_log
@@ -117,12 +118,6 @@ def test_a_loop_at_another_rate_is_caught_at_tick_1(log_path, loop_period_ns, ba
 # -- the whole daemon against a recorded experiment -----------------------------------
 HERE = Path(__file__).resolve().parent
 # the CLI in a fresh process, with the tests' fake driver registered (as test_signals)
-LAUNCH = (
-    f"import sys; sys.path[:0] = [{str(HERE.parent)!r}, {str(HERE)!r}];"
-    "from drivers import register_backend;"
-    "register_backend('fake', 'fakes', 'FakeDriver');"
-    "from daemon.cli import main; sys.exit(main(sys.argv[1:]))"
-)
 
 
 def test_run_on_the_replay_driver_reproduces_the_recorded_commands(experiment_file, tmp_path):
@@ -134,7 +129,7 @@ def test_run_on_the_replay_driver_reproduces_the_recorded_commands(experiment_fi
                                              "gain": 0.05, "wn2": None, "zeta": None,
                                              "b_error": {"relative_std": 0.5, "seed": 3}}})
     proc = subprocess.run(
-        [sys.executable, "-c", LAUNCH, "run", str(config), "--json", "--no-status",
+        [sys.executable, "-c", CLI_WITH_FAKE_DRIVER, "run", str(config), "--json", "--no-status",
          "--log", str(recorded)], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     raw = yaml.safe_load(config.read_text())

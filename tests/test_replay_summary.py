@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fakes import CLI_WITH_FAKE_DRIVER
 
 from daemon.cli import json_safe, main
 from daemon.log.record import TickFlag
@@ -112,18 +113,12 @@ def test_text_summary_mentions_an_incomplete_log(tmp_path):
 # -- against a real run --------------------------------------------------------------
 HERE = Path(__file__).resolve().parent
 # the CLI in a fresh process, with the tests' fake driver registered (as test_signals)
-LAUNCH = (
-    f"import sys; sys.path[:0] = [{str(HERE.parent)!r}, {str(HERE)!r}];"
-    "from drivers import register_backend;"
-    "register_backend('fake', 'fakes', 'FakeDriver');"
-    "from daemon.cli import main; sys.exit(main(sys.argv[1:]))"
-)
 
 
 def _run_json(config: Path, log: Path) -> dict:
     """``sliderctl run CONFIG --json`` in a subprocess (its own structlog set-up)."""
     proc = subprocess.run(
-        [sys.executable, "-c", LAUNCH, "run", str(config), "--json", "--no-status",
+        [sys.executable, "-c", CLI_WITH_FAKE_DRIVER, "run", str(config), "--json", "--no-status",
          "--log", str(log)], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)

@@ -70,9 +70,13 @@ def test_fault_paths_write_safe_output(experiment_file, fault, code, exit_code):
     assert result.exit_code == exit_code
     assert s["faults"][0]["code"] == code
     drv = exp.driver
+    # untrusted sensor or driver: torque cut at once — no command after the fault tick
+    # (t = 0.2 s), no hold ramp — and the runner's own safe output before the driver's
+    # close (open, runner, close: three safe writes)
+    fault_t_ns = 200_000_000
+    assert all(v == 0.0 for t, v in drv.writes if t >= fault_t_ns)
+    assert drv.safe_writes >= 3 and drv.volts == 0.0
     assert drv.events[-2:] == ["safe", "close"]
-    # untrusted sensor or driver: torque cut at once, no hold ramp after the fault tick
-    assert all(v == 0.0 for _, v in drv.writes[201:])
     assert s["ticks"] <= 201
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fakes import CLI_WITH_FAKE_DRIVER
 
 from daemon.log.reader import read_log
 from daemon.log.record import TickFlag
@@ -20,7 +21,6 @@ from daemon.log.record import TickFlag
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 
-# runs the CLI with the fake driver registered (it lives in tests/)
 LAUNCH = (
     "import sys; sys.path[:0] = [{repo!r}, {tests!r}];"
     "from drivers import register_backend;"
@@ -36,7 +36,7 @@ def _start(experiment_file, tmp_path: Path, policy: str) -> tuple[subprocess.Pop
         "safety": {"stop_policy": policy, "hold_s": 0.2},
     })
     log = tmp_path / "run.mcap"
-    code = LAUNCH.format(repo=str(REPO), tests=str(HERE))
+    code = CLI_WITH_FAKE_DRIVER
     proc = subprocess.Popen(
         [sys.executable, "-c", code, "run", str(cfg), "--json", "--log", str(log),
          "--no-status"],
@@ -84,8 +84,8 @@ def test_signal_stops_cleanly(experiment_file, tmp_path, sig, code, policy):
 
 
 def test_sd_notify_from_a_real_run(experiment_file, tmp_path):
-    """READY once armed, WATCHDOG from the loop at least twice per WATCHDOG_USEC, STATUS
-    lines, STOPPING at the end — on a datagram socket this test owns."""
+    """READY once armed, WATCHDOG from the loop, STATUS lines, STOPPING at the end — on a
+    datagram socket this test owns."""
     import socket
 
     sock_path = tmp_path / "notify.sock"
@@ -93,37 +93,32 @@ def test_sd_notify_from_a_real_run(experiment_file, tmp_path):
     sock.bind(str(sock_path))
     sock.settimeout(0.05)
     cfg = experiment_file({"experiment": {"duration_s": 2.0}, "loop": {"realtime": True}})
-    code = LAUNCH.format(repo=str(REPO), tests=str(HERE))
-    watchdog_usec = 200_000
-    env = {**os.environ, "NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": str(watchdog_usec)}
+    code = CLI_WITH_FAKE_DRIVER
+    env = {**os.environ, "NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "200000"}
     env.pop("WATCHDOG_PID", None)
     proc = subprocess.Popen([sys.executable, "-c", code, "run", str(cfg), "--json",
                              "--no-status"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
-    messages: list[tuple[float, str]] = []
+    texts: list[str] = []
     while proc.poll() is None:
         try:
-            data = sock.recv(4096)
+            texts.append(sock.recv(4096).decode())
         except TimeoutError:
             continue
-        messages.append((time.monotonic(), data.decode()))
     proc.communicate()
     try:
         while True:
-            messages.append((time.monotonic(), sock.recv(4096).decode()))
+            texts.append(sock.recv(4096).decode())
     except (TimeoutError, BlockingIOError):
         pass
     sock.close()
     assert proc.returncode == 0
-    texts = [m for _, m in messages]
     assert "READY=1" in texts and texts.index("READY=1") < texts.index("WATCHDOG=1")
     assert texts[-1] == "STOPPING=1"
     assert any(m.startswith("STATUS=") for m in texts)
-    pings = [t for t, m in messages if m == "WATCHDOG=1"]
-    # a 2 s run with a 0.2 s watchdog: at least twice per interval, so ≥ 20 pings, and
-    # no gap between pings as long as half the interval (bar scheduling noise: 0.75)
-    assert len(pings) >= 20
-    assert max(np.diff(pings)) < 0.75 * watchdog_usec * 1e-6
+    # the cadence itself (≥ 2 pings per WATCHDOG_USEC, none from a stalled loop) is
+    # tested against an injected clock in test_notify.py; here: the loop does ping
+    assert texts.count("WATCHDOG=1") >= 2
 
 
 def _assert_no_record_lost(ticks) -> None:

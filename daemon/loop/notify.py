@@ -10,7 +10,8 @@ namespace (the ``@`` becomes a NUL byte). Messages sent here:
   a stalled loop stops pinging and systemd acts (``WatchdogSec=``). No helper thread —
   a thread would keep pinging for a dead loop, and would be GIL jitter besides.
 - ``STATUS=...`` — a human line for ``systemctl status``.
-- ``STOPPING=1`` — the stop has begun (systemd stops the watchdog and starts
+- ``STOPPING=1`` — the stop has begun: sent by the loop when it starts its hold ramp or
+  writes the safe output (once; systemd stops the watchdog and starts
   ``TimeoutStopSec``).
 
 The watchdog is ours when ``$WATCHDOG_USEC`` is set and ``$WATCHDOG_PID`` is unset or
@@ -65,7 +66,7 @@ class SdNotify:
     """Talks to systemd over ``$NOTIFY_SOCKET``; a no-op when it is not set."""
 
     __slots__ = ("enabled", "address", "watchdog_interval_ns", "ping_every_ns", "errors",
-                 "last_error", "sent", "_sock", "_next_ping_ns")
+                 "last_error", "sent", "_sock", "_next_ping_ns", "_stopping_sent")
 
     def __init__(self, address: str | bytes | None, watchdog_interval_ns: int | None) -> None:
         self.address = address
@@ -76,6 +77,7 @@ class SdNotify:
         self.last_error: str | None = None
         self.sent = 0
         self._sock: socket.socket | None = None
+        self._stopping_sent = False
         self.enabled = address is not None
         if self.enabled:
             try:
@@ -106,7 +108,10 @@ class SdNotify:
             self._send(b"STATUS=" + text.replace("\n", " ").encode("utf-8", "replace"))
 
     def stopping(self) -> None:
-        self._send(_STOPPING)
+        """Once per run, when the stop begins (later calls do nothing)."""
+        if not self._stopping_sent:
+            self._stopping_sent = True
+            self._send(_STOPPING)
 
     def watchdog(self) -> None:
         self._send(_WATCHDOG)
