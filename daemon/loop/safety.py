@@ -16,7 +16,9 @@ code                       condition                                         sto
 
 "zero" faults mean the sensor (or the chain computing from it) cannot be trusted: a hold
 ramp would steer on bad data, so torque is cut at once whatever the stop policy. The loop
-adds its own faults (``overruns``, ``driver_error``, ``log_failure``).
+adds its own faults: ``driver_error`` and ``overruns`` (zero: the hardware or the loop's
+timing cannot be trusted) and ``log_failure`` (the stop policy, with
+``log.on_failure: stop``).
 
 The monitor is pure: it keeps the previous position and nothing else; a fault is a return
 value (a code), never an exception. The text for the event log is built only on a fault.
@@ -30,7 +32,8 @@ from daemon.config import SafetyConfig
 
 #: faults after which the sensor or the chain cannot be trusted: always stop with zero
 UNTRUSTED_FAULTS = frozenset(
-    {"non_finite_measurement", "encoder_jump", "non_finite_command", "driver_error"}
+    {"non_finite_measurement", "encoder_jump", "non_finite_command", "driver_error",
+     "overruns"}
 )
 
 
