@@ -10,8 +10,9 @@ digit.
 - ISE = ∫ (k·e)² dt with k = 100 (paper eq. 27), integrated as a sum of (k·e)²·Δt over the
   same ticks (Δt = the tick's period times the ticks it stands for, so skipped ticks
   do not shrink the integral), reset at each period of a periodic reference (paper Fig.
-  4): window n covers t ∈ [n·P, (n+1)·P). Only complete windows are listed in
-  ``ise_per_period``; ``ise_total`` covers every counted tick.
+  4): window n covers t ∈ [n·P, (n+1)·P). ``ise_per_period`` lists the windows the run
+  finished with none of their ticks excluded (the blend's and the stop's windows are
+  not whole periods); ``ise_total`` covers every counted tick.
 """
 
 from __future__ import annotations
@@ -64,13 +65,14 @@ def tracking_metrics(
     ise_total = float(np.sum(weight))
     ise_per_period: list[float] = []
     if reference_period_s:
-        window = np.floor(t_s[counted] / reference_period_s + 1e-9).astype(np.int64)
-        # complete windows: inside the planned duration and reached by the run (a run
-        # that stopped early lists only the periods it finished)
+        # window n covers [n·P, (n+1)·P); listed when the run finished it within the
+        # planned duration and none of its ticks was excluded (a window cut by the
+        # blend or the stop is not a period's ISE)
+        all_windows = np.floor(t_s / reference_period_s + 1e-9).astype(np.int64)
+        window = all_windows[counted]
         covered_s = min(duration_s, float(t_s[-1]) + period_s)
         complete = int(math.floor(covered_s / reference_period_s + 1e-9))
         sums = np.bincount(window, weights=weight, minlength=complete)
-        first = int(window[0])
-        # windows before the first counted tick are blend-only: not listed
-        ise_per_period = [float(v) for v in sums[first:max(first, complete)]]
+        cut = set(np.unique(all_windows[~counted]).tolist())
+        ise_per_period = [float(sums[n]) for n in range(complete) if n not in cut]
     return TrackingMetrics(int(e.size), rms, max_abs, ise_per_period, ise_total)

@@ -40,8 +40,18 @@ def test_blend_and_stopping_ticks_are_excluded():
     m = tracking_metrics(t, k, e, flags, period_s=1e-3, reference_period_s=2.0, duration_s=4.0)
     assert m.counted_ticks == 2500
     assert m.max_abs_error_m == pytest.approx(2e-3)
-    # window 0 holds only its post-blend second, window 1 its first 1.5 s
-    assert m.ise_per_period == pytest.approx([(0.2) ** 2 * 1.0, (0.2) ** 2 * 1.5], rel=1e-9)
+    # both windows are cut (by the blend, by the stop): neither is a period's ISE
+    assert m.ise_per_period == []
+    assert m.ise_total == pytest.approx((0.2) ** 2 * 2.5, rel=1e-9)
+
+
+def test_the_windows_cut_by_the_blend_are_not_listed():
+    t, k = _grid(6.0)
+    flags = np.where(t < 1.0, TickFlag.BLEND, 0).astype(np.uint64)
+    e = np.full(t.size, 1e-3)
+    m = tracking_metrics(t, k, e, flags, period_s=1e-3, reference_period_s=2.0, duration_s=6.0)
+    assert m.ise_per_period == pytest.approx([0.01 * 2.0, 0.01 * 2.0], rel=1e-9)
+    assert m.ise_total == pytest.approx(0.01 * 5.0, rel=1e-9)
 
 
 def test_skipped_ticks_keep_their_time_in_the_integral():

@@ -75,7 +75,10 @@ def test_metrics_against_a_direct_computation(log_with_facts):
     ise = (100.0 * e) ** 2 * steps * 1e-3
     assert s["ise_total"] == pytest.approx(ise.sum(), rel=1e-12)
     window = np.floor(ticks["t"][counted] / 2.0 + 1e-9).astype(int)
-    per = [ise[window == w].sum() for w in range(window.min(), 3)]  # 3 complete periods
+    cut = set(np.floor(ticks["t"][~counted] / 2.0 + 1e-9).astype(int).tolist())
+    # 3 complete periods, less those the blend or the stop cuts into
+    per = [ise[window == w].sum() for w in range(3) if w not in cut]
+    assert per
     assert s["ise_per_period"] == pytest.approx(per, rel=1e-12)
     assert s["skipped_ticks"] == 1 and s["overruns"] == 1
     assert s["saturated_ticks"] == int(np.count_nonzero(ticks["flags"] & TickFlag.SATURATED))
