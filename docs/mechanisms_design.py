@@ -9,24 +9,24 @@ Targets (docs/mechanisms.md, "Shipped parameter sets"):
   (eq. 26) centred in the stroke with ≥ 0.1 m to either dead point; ρx = 1 m/rad at
   mid-stroke, so the paper's eq. 23 map (τ = u/ρx) and virtual work (τ = ρx·u) agree
   there and the constant compensator ρ̂x = 1 is exact at mid-stroke.
-- Inverted Whitworth (paper §VI): at mid-stroke ρy = ρ̂x = 0.1 m/rad and stationary
-  (dρy/dq = 0, so the constant compensator is exact to second order over the
-  reference y = −0.22 + 0.03·sin(πt/2), eq. 30); the small-signal gain
-  ρy/(ρ̂x·M) = b = 2222.22 (eq. 33) and the gravity torque V′ = g/(b·ρ̂x), so the
-  paper's d = −9.81 compensation holds the slider there.
+- Inverted Whitworth (paper §VI): at mid-stroke (y = −0.22 m, the centre of the
+  reference y = −0.22 + 0.03·sin(πt/2), eq. 30) the small-signal gain
+  ρy/(ρ̂x·M) = b = 2222.22 (eq. 33, ρ̂x = 0.1) and the gravity torque V′ = g/(b·ρ̂x),
+  so the paper's d = −9.81 compensation holds the slider there; and over the
+  reference both stay within 0.5 %: a large ρy (0.29 m/rad, the 60 mm are ±0.11 rad
+  of crank) and link centres of mass that zero both slopes at mid-stroke.
 
-Every solved number is rounded to 0.1 mm or 0.1 g before it is checked, so what is
-printed is what the YAML ships.
+Every solved number is rounded (Whitworth: 0.1 mm; inverted Whitworth: 0.01 g and
+0.01 mm) before it is checked, so what is printed is what the YAML ships.
 """
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 import yaml
-from scipy.optimize import brentq
+from scipy.optimize import brentq, fsolve
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # run from a checkout without installing
@@ -88,47 +88,57 @@ def design_whitworth() -> Whitworth:
 
 
 # -- inverted Whitworth ---------------------------------------------------------------
-I_R1, I_R2, I_R5 = 0.025, 0.05, 0.25
+# Geometry (chosen, not solved): a long slotted link (r4 = 0.9·r5) and a coupler just
+# longer than r4 + |h| make ρy ≈ 0.29 m/rad, so the reference's 60 mm is only ±0.11 rad
+# of crank and every term of M(q) and V′(q) changes little over it. The stroke is then
+# 0.63 m, the reference uses its middle 0.06 m.
+I_R1, I_R2, I_R4, I_R5, I_H = 0.02, 0.025, 0.315, 0.35, -0.015
+# Link masses and inertias (chosen): bench parts; the slotted link and the coupler are
+# 10 g bars (J = m·L²/12 about the centre of mass, L = r4 + 20 mm and r5).
+I_CRANK_KG, I_CRANK_J = 0.05, 8e-6          # crank with the motor's rotor
+I_BLOCK = Link(0.003, 0.0, 5e-8)
+I_SLOT_KG, I_SLOT_J = 0.01, 9.35e-5
+I_COUPLER_KG, I_COUPLER_J = 0.01, 1.02e-4
+I_AMPLITUDE = 0.03                          # eq. 30
+I_SLOPE_STEP = 0.005                        # [m] for the slopes over y at mid-stroke
 
 
-def i_links(slider_kg: float, crank_com_m: float) -> ChainLinks:
+def i_links(slider_kg: float, crank_com_m: float, slot_com_m: float,
+            coupler_com_m: float) -> ChainLinks:
     return ChainLinks(
-        crank=Link(0.03, crank_com_m, 8e-6), block=Link(0.003, 0.0, 5e-8),
-        slotted_link=Link(0.008, 0.04, 6.7e-6), coupler=Link(0.01, 0.125, 5.2e-5),
+        crank=Link(I_CRANK_KG, crank_com_m, I_CRANK_J), block=I_BLOCK,
+        slotted_link=Link(I_SLOT_KG, slot_com_m, I_SLOT_J),
+        coupler=Link(I_COUPLER_KG, coupler_com_m, I_COUPLER_J),
         slider=Link(slider_kg), gravity_m_s2=G)
 
 
+def gain_and_weight(mech: CrankMechanism, q: float) -> tuple[float, float]:
+    """(ρy/(ρ̂x·M)/b, ρ̂x·V′/(g/b)) at q: both 1 is the paper's design model."""
+    inertia, _, v_slope, rho = mech.terms(q)
+    return rho / (RHO_HAT_PAPER * inertia) / B_PAPER, RHO_HAT_PAPER * v_slope * B_PAPER / G
+
+
 def design_inverted() -> InvertedWhitworth:
-    probe = i_links(0.03, 0.0)
+    """Four link parameters from four conditions at mid-stroke (y = −0.22 m): the gain
+    and the weight equal the design model's (slider mass, crank centre of mass), and
+    neither changes to first order along y (slotted link's and coupler's centres of
+    mass). What is left over the reference is second order."""
+    probe = i_links(0.01, 0.0, 0.1, 0.05)
+    local = InvertedWhitworth(ChainGeometry(I_R1, I_R2, I_R4, I_R5, I_H), probe)
+    offset = round(-0.22 - mid_stroke(local)[1], 4)
+    geometry = ChainGeometry(I_R1, I_R2, I_R4, I_R5, I_H, offset)
+    qs = [local.crank_angle(mid_stroke(local)[1] + k * I_SLOPE_STEP) for k in (-1, 0, 1)]
 
-    def build(r4: float, h: float, links: ChainLinks = probe, offset: float = 0.0):
-        return InvertedWhitworth(ChainGeometry(I_R1, I_R2, r4, I_R5, h, offset), links)
+    def conditions(x):
+        mech = InvertedWhitworth(geometry, i_links(*x))
+        (g0, w0), (g1, w1), (g2, w2) = (gain_and_weight(mech, q) for q in qs)
+        scale = I_AMPLITUDE / (2 * I_SLOPE_STEP)       # change over the half-range
+        return [g1 - 1.0, w1 - 1.0, (g2 - g0) * scale, (w2 - w0) * scale]
 
-    def r4_for(h: float) -> float:           # ρy(q_mid) = ρ̂x
-        return brentq(lambda r4: build(r4, h).rho_x(mid_stroke(build(r4, h))[0])
-                      - RHO_HAT_PAPER, 0.02, I_R5 - abs(h) - 1e-4)
-
-    def slope_at(h: float) -> float:         # dρy/dq at q_mid
-        mech = build(r4_for(h), h)
-        return rho_slope(mech, mid_stroke(mech)[0])
-
-    h = round(brentq(slope_at, -0.17, -0.13), 4)
-    r4 = round(r4_for(h), 4)
-    offset = round(-0.22 - mid_stroke(build(r4, h))[1], 4)
-    # M(q_mid) = ρ/(b·ρ̂x) and V′(q_mid) = g/(b·ρ̂x): linear in the slider mass and
-    # the crank's centre of mass but for the crank's m·c² (tiny): fixed-point iterate
-    k = B_PAPER * RHO_HAT_PAPER
-    slider, com = 0.03, 0.0
-    for _ in range(50):
-        mech = build(r4, h, i_links(slider, com), offset)
-        q, _ = mid_stroke(mech)
-        inertia, _, v_slope, rho = mech.terms(q)
-        slider += (rho / k - inertia) / (rho * rho)
-        mech = build(r4, h, i_links(slider, com), offset)
-        _, _, v_slope, _ = mech.terms(q)
-        crank = mech.links.crank.mass_kg
-        com += (G / k - v_slope) / (crank * G * math.cos(q))   # V′_crank = m·g·c·cos q
-    return build(r4, h, i_links(round(slider, 4), round(com, 4)), offset)
+    slider, crank, slot, coupler = fsolve(conditions, [0.01, -0.02, 0.1, 0.05], xtol=1e-12)
+    # 0.01 g and 0.01 mm: the crank's 50 g at 0.1 mm would already move V′ by 0.07 %
+    return InvertedWhitworth(geometry, i_links(round(slider, 5), round(crank, 5),
+                                               round(slot, 5), round(coupler, 5)))
 
 
 # -- report ---------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The shipped simulated rigs (config/rig/*.yaml) meet what docs/mechanisms.md promises:
 the paper's references lie inside the stroke, clear of the dead points, and the
 inverted Whitworth's small-signal gain and weight at mid-stroke are the paper's
-design model (eq. 33), measured on the full plant."""
+design model (eq. 33), measured on the full plant, and stay within 0.5 % of it over
+the whole reference range."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def _load(name: str, **changes) -> LoopbackDriver:
 
 @pytest.mark.parametrize("name, centre, amplitude, min_margin_m", [
     ("whitworth", -0.2, 0.2, 0.1),             # r = −0.2 − 0.2·sin(πt), eq. 26
-    ("inverted_whitworth", -0.22, 0.03, 0.07),  # y = −0.22 + 0.03·sin(πt/2), eq. 30
+    ("inverted_whitworth", -0.22, 0.03, 0.25),  # y = −0.22 + 0.03·sin(πt/2), eq. 30
 ])
 def test_reference_lies_inside_the_stroke_clear_of_dead_points(
         name: str, centre: float, amplitude: float, min_margin_m: float) -> None:
@@ -104,7 +105,27 @@ def test_inverted_small_signal_gain_and_weight_match_eq33_on_the_full_plant() ->
     assert (y_accel(u_hold + du) - y_accel(u_hold)) / du == pytest.approx(B, rel=0.01)
     # and V′(q_mid) is the torque the paper's compensation supplies
     assert full.mechanism.potential_slope(q_mid) == pytest.approx(G / (B * RHO_HAT), rel=0.01)
-    assert rho == pytest.approx(RHO_HAT, rel=1e-3)               # ρ̂x is exact there
+
+
+def test_inverted_gain_and_weight_are_flat_over_the_reference() -> None:
+    """Over y = −0.25 … −0.19 m (eq. 30) the gain ρy/(ρ̂x·M) stays within 0.5 % of b and
+    the torque that holds the weight, ρ̂x·V′, within 0.5 % of the feedforward g/b: the
+    paper's k1 = 40 loop (1 m/s² unbalanced → 25 mm) would otherwise run away. Checked
+    from the mechanism's terms and, at the ends and the middle, as the full plant's
+    acceleration at rest under the feedforward (friction on: it is zero at rest)."""
+    full = _load("inverted_whitworth")
+    mech, plant = full.mechanism, full.plant
+    gains, weights = [], []
+    for y in np.linspace(-0.25, -0.19, 61):
+        inertia, _, v_slope, rho = mech.terms(mech.crank_angle(y))
+        gains.append(rho / (RHO_HAT * inertia) / B)
+        weights.append(RHO_HAT * v_slope / (G / B))
+    assert max(abs(v - 1.0) for v in gains) <= 0.005
+    assert max(abs(v - 1.0) for v in weights) <= 0.005
+    for y in (-0.25, -0.22, -0.19):
+        q = mech.crank_angle(y)
+        y_accel = mech.rho_x(q) * plant.acceleration(q, 0.0, (G / B) / RHO_HAT)
+        assert abs(y_accel) <= 0.005 * G
 
 
 def test_inverted_gain_test_can_tell_a_wrong_rig() -> None:

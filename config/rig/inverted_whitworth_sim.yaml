@@ -5,30 +5,31 @@
 # newton_metres_per_volt = 0.02 (= amplifier_gain_a_per_v x torque_constant_nm_per_a).
 # At mid-stroke the plant's gain from u to y'' is 2222.22 (rho_y/(rho_hat*M)) and the
 # weight it must hold is V' = g/(b*rho_hat) = 0.04415 N*m, so those gains mean what
-# they meant in the paper.
+# they meant in the paper; over the reference (-0.25 ... -0.19 m) both stay within
+# 0.3 % (rho_y = 0.286 m/rad is not rho_hat: the design model's b absorbs the scale).
 driver:
   type: loopback
   mechanism: inverted_whitworth
   substep_s: 0.0005
   geometry:
-    r1_m: 0.025                # O4 -> O2 (horizontal)
-    r2_m: 0.05                 # crank
-    r4_m: 0.0762               # O4 -> B: with h_m, rho_y = 0.1000 m/rad at mid-stroke
-    r5_m: 0.25                 # coupler
-    h_m: -0.1563               # the slider's vertical line, left of O4: d(rho_y)/dq = 0 there
-    y_offset_m: -0.4012        # stroke -0.3252 ... -0.1149 m, centred on -0.22
+    r1_m: 0.02                 # O4 -> O2 (horizontal)
+    r2_m: 0.025                # crank
+    r4_m: 0.315                # O4 -> B, 0.9 r5: rho_y = 0.286 m/rad at mid-stroke
+    r5_m: 0.35                 # coupler
+    h_m: -0.015                # the slider's vertical line, just left of O4
+    y_offset_m: -0.5682        # stroke -0.5366 ... 0.0966 m, centred on -0.22
   links:
     gravity_m_s2: 9.81
-    crank: {mass_kg: 0.03, com_m: -0.0074, inertia_kg_m2: 8.0e-6}  # com tunes V'(q_mid)
+    crank: {mass_kg: 0.05, com_m: -0.02155, inertia_kg_m2: 8.0e-6}   # com: V'(q_mid)
     block: {mass_kg: 0.003, inertia_kg_m2: 5.0e-8}
-    slotted_link: {mass_kg: 0.008, com_m: 0.04, inertia_kg_m2: 6.7e-6}
-    coupler: {mass_kg: 0.01, com_m: 0.125, inertia_kg_m2: 5.2e-5}
-    slider: {mass_kg: 0.0366}  # tunes M(q_mid) = 4.5e-4 kg*m^2
+    slotted_link: {mass_kg: 0.01, com_m: 0.12141, inertia_kg_m2: 9.35e-5}  # com: flat V'
+    coupler: {mass_kg: 0.01, com_m: 0.0333, inertia_kg_m2: 1.02e-4}     # com: flat gain
+    slider: {mass_kg: 0.00989}  # tunes M(q_mid) = rho_y/(b*rho_hat) = 1.286e-3 kg*m^2
   friction:                    # "the prototype presents friction" (paper §VI)
-    slider_viscous_n_s_per_m: 0.1
-    slider_coulomb_n: 0.02
+    slider_viscous_n_s_per_m: 0.01
+    slider_coulomb_n: 0.002
     crank_viscous_nm_s_per_rad: 1.0e-4
-    crank_coulomb_nm: 2.0e-4
+    crank_coulomb_nm: 1.0e-4
   motor:
     amplifier_gain_a_per_v: 0.1
     torque_constant_nm_per_a: 0.2   # 0.02 N*m/V: the weight is held at ~2.2 V
