@@ -1,0 +1,41 @@
+"""The shipped experiments: each runs the rig its comment names (its driver section is
+the rig file's, to the letter), and each completes on it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIGS = sorted((REPO / "config").glob("*.yaml"))
+RIGS = {"whitworth": "whitworth_sim.yaml", "inverted_whitworth": "inverted_whitworth_sim.yaml"}
+
+
+def _rig_for(config: Path) -> Path | None:
+    raw = yaml.safe_load(config.read_text())
+    mechanism = raw["driver"].get("mechanism")
+    return REPO / "config" / "rig" / RIGS[mechanism] if mechanism in RIGS else None
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
+def test_experiment_drives_its_rig_file(config):
+    rig = _rig_for(config)
+    if rig is None:
+        pytest.skip("not on a shipped crank rig (the PID runs the paper's linear model)")
+    assert yaml.safe_load(config.read_text())["driver"] == yaml.safe_load(rig.read_text())[
+        "driver"]
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
+def test_shipped_experiment_completes(config, tmp_path):
+    """Every paper experiment completes on its rig (3 s of it: the blend and a period
+    and a half), within its safety limits."""
+    from daemon.config import load_experiment
+    from daemon.loop.runner import run_experiment
+
+    exp = load_experiment(config, duration_s=3.0)
+    result = run_experiment(exp, log_path=tmp_path / "run.mcap", status=False)
+    assert result.exit_code == 0, result.summary["faults"]
+    assert result.summary["dropped_log_records"] == 0
