@@ -76,12 +76,17 @@ def ise_bars(runs: dict) -> None:
              ("whitworth_pp_b_error", "PP, 50 % b error"),
              ("whitworth_smc_b_error", "SMC, 50 % b error"))
     width = 0.2
+    period = runs["whitworth_pp"][0]["duration_s"] / 5  # 10 s: five 2 s periods
+    n = len(runs["whitworth_pp"][0]["ise_per_period"])
+    first = 5 - n  # the periods cut by the start-up blend are not listed
     for i, (name, label) in enumerate(names):
         ise = runs[name][0]["ise_per_period"]
         x = np.arange(len(ise)) + (i - 1.5) * width
         ax.bar(x, ise, width, label=label)
+    ax.set_xticks(range(n), [f"{(first + j) * period:g}–{(first + j + 1) * period:g} s"
+                             for j in range(n)])
     ax.set_yscale("log")
-    ax.set_xlabel("reference period (2 s each; the first is shortened by the 1 s blend)")
+    ax.set_xlabel("reference period (the first, cut by the 1 s start-up blend, is not listed)")
     _style(ax, "ISE = ∫(100·e)² dt per period")
     ax.legend(fontsize=8)
     ax.set_title("Integral of squared error per period (paper Fig. 4 and Fig. 5)")
