@@ -117,6 +117,7 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
     ramp = None
     hold_end_k = 0
     zero_now = False         # write the safe output on this tick, then end
+    stop_announced = False   # STOPPING=1 and the "stopping" event, once
     faults_seen: set[str] = set()
     log_failed_seen = False
     overrun_events = 0
@@ -229,6 +230,7 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
                 ramp = _hold_ramp(chain.x_hat, chain.dx_hat, ddr, t_s, hold_decel, x_limits)
                 hold_end_k = k + math.ceil((ramp.duration_s + hold_s) * loop_cfg.rate_hz)
                 holding = True
+                stop_announced = True
                 begin_stop(f"stop ({stop_request}): ramp to rest at {ramp.target_m:.6f} m "
                            f"in {ramp.duration_s:.3f} s, hold {hold_s:g} s, then zero")
             else:
@@ -237,7 +239,8 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
             zero_now = True
 
         if zero_now:
-            if facts.state == "running":
+            if not stop_announced:
+                stop_announced = True
                 begin_stop("safe output")
             volts = safe_volts
             flags |= TickFlag.SAFE_OUTPUT
