@@ -1,8 +1,9 @@
-"""Per-tick cost of the control law + compensator + actuator, against simple-pid.
+"""Per-tick cost of the control law + compensator + actuator + safety, against simple-pid.
 
 For each controller (pole placement, sliding mode, PID: the paper's gains) one "tick" is
-``controller.update → compensator.torque → actuator.volts``, the work the loop does per
-tick after the estimator. The baseline is one ``simple_pid.PID`` call (``dt`` given, so
+``safety.check_measurement → controller.update → compensator.torque → actuator.volts →
+safety.check_chain``, the work the loop does per tick besides the estimator, the driver
+and the log. The baseline is one ``simple_pid.PID`` call (``dt`` given, so
 it reads no clock) measured in the same run. Every call is timed on its own with
 ``perf_counter_ns`` (garbage collector off, as in the loop); the timer's own cost,
 measured the same way around nothing, is reported and subtracted.
@@ -30,6 +31,7 @@ from simple_pid import PID
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from daemon.config import SafetyConfig  # noqa: E402
 from daemon.control import (  # noqa: E402
     build_actuator,
     build_compensator,
@@ -39,6 +41,7 @@ from daemon.control import (  # noqa: E402
     parse_controller,
 )
 from daemon.control.model import SliderModel  # noqa: E402
+from daemon.loop.safety import SafetyMonitor  # noqa: E402
 from drivers.config_fields import Section  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -73,10 +76,21 @@ def chain_tick(kind: str) -> Callable[[float, float, float], float]:
         {"newton_metres_per_volt": 1.0 if kind == "pid" else 0.01, "max_volts": 10.0},
         "bench", "actuator")))
     ctrl.reset()
+    safety = SafetyMonitor(SafetyConfig(
+        x_min_m=-1.0, x_max_m=1.0, max_following_error_m=1.0, max_velocity_m_s=10.0,
+        max_encoder_jump_m=1.0, saturation_is_fault=False, stop_policy="zero", hold_s=1.0,
+        hold_decel_m_s2=1.0))
+    safety.reset(0.0)
     update, torque, volts = ctrl.update, comp.torque, act.volts
+    check_measurement, check_chain = safety.check_measurement, safety.check_chain
 
     def tick(e: float, de: float, ddr: float) -> float:
-        return volts(torque(update(e, de, ddr, DT_S), e))  # e stands in for a moving q
+        check_measurement(e, 1.0)                    # e stands in for x and a moving q
+        u = update(e, de, ddr, DT_S)
+        tau = torque(u, e)
+        v = volts(tau)
+        check_chain(e, de, e, u, tau, v, act.saturated)
+        return v
 
     return tick
 
@@ -161,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Controller cost per tick",
         "",
-        f"`controller.update → compensator.torque → actuator.volts`, {n} calls each, "
+        "`safety.check_measurement → controller.update → compensator.torque → "
+        f"actuator.volts → safety.check_chain`, {n} calls each, "
         f"timer overhead {timer_ns:.0f} ns subtracted; Python {result['python']} on "
         f"{result['platform']}. Target: ≤ {TARGET_RATIO:g}× one simple-pid call.",
         "",

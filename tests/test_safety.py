@@ -25,6 +25,8 @@ def _monitor(x0=-0.2, cfg=CFG):
     (-0.2 + 0.0019, 1, None),
     (-0.2 + 0.0021, 1, "encoder_jump"),
     (-0.2 + 0.0039, 2, None),          # two ticks since the last sample: twice the limit
+    (-0.2 + 0.0019, 0.1, None),        # a sample just after a late one: one tick's limit
+    (-0.2 + 0.0021, 0.1, "encoder_jump"),
     (math.nan, 1, "non_finite_measurement"),
     (math.inf, 1, "non_finite_measurement"),
 ])

@@ -58,6 +58,9 @@ class SafetyMonitor:
             return "non_finite_measurement"
         jump = abs(x_m - self._x_prev)
         self._x_prev = x_m
+        # never less than one tick's allowance: a sample taken just after a late one is
+        # close in time, but a simulated plant or a counter latch moves in whole steps
+        periods = max(periods, 1.0)
         if jump > cfg.max_encoder_jump_m * periods:
             self.text = (f"encoder jumped {jump * 1e3:.3f} mm in {periods:.2f} tick periods, "
                          f"limit {cfg.max_encoder_jump_m * periods * 1e3:.3f} mm")
