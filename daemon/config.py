@@ -309,12 +309,11 @@ def _parse_safety(sec: Section, loop: LoopConfig) -> SafetyConfig:
 
 def _parse_log(sec: Section) -> LogConfig:
     enabled = sec.bool("enabled", True)
+    # without a log nothing is written: the directory is neither needed nor checked
     directory = Path(sec.str("dir") if enabled else sec.str("dir", ".")).expanduser()
-    if not enabled:
-        pass  # nothing is written: the directory is not checked
-    elif not directory.is_dir():
+    if enabled and not directory.is_dir():
         raise sec.error("dir", "must be an existing directory", str(directory))
-    elif not os.access(directory, os.W_OK | os.X_OK):
+    if enabled and not os.access(directory, os.W_OK | os.X_OK):
         raise sec.error("dir", "must be a directory this user can write", str(directory))
     cfg = LogConfig(
         enabled=enabled,
