@@ -19,11 +19,21 @@ def _rig_for(config: Path) -> Path | None:
     return REPO / "config" / "rig" / RIGS[mechanism] if mechanism in RIGS else None
 
 
-@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
+#: the experiments on a shipped crank rig (the PID runs the paper's linear model eq. 31)
+ON_RIGS = [c for c in CONFIGS if _rig_for(c) is not None]
+
+
+def test_the_paper_experiments_are_all_there():
+    names = {c.stem for c in CONFIGS}
+    assert {"whitworth_pp", "whitworth_smc", "whitworth_pp_b_error", "whitworth_smc_b_error",
+            "inverted_whitworth_pp", "inverted_whitworth_smc",
+            "inverted_whitworth_pid"} <= names
+    assert len(ON_RIGS) == 6
+
+
+@pytest.mark.parametrize("config", ON_RIGS, ids=lambda p: p.stem)
 def test_experiment_drives_its_rig_file(config):
     rig = _rig_for(config)
-    if rig is None:
-        pytest.skip("not on a shipped crank rig (the PID runs the paper's linear model)")
     assert yaml.safe_load(config.read_text())["driver"] == yaml.safe_load(rig.read_text())[
         "driver"]
 
