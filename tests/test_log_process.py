@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from daemon.log import LogError, RunLog, check_mcap, read_log
-from daemon.log.record import TICK_DTYPE
+from daemon.log.record import TICK_DTYPE, TickFlag
 from daemon.log.status import StatusLine
 
 REPO = Path(__file__).resolve().parent.parent
@@ -278,8 +278,9 @@ def test_status_line_rewrites_itself_on_a_terminal():
     status = StatusLine(out, 1.0, tty=True)
     ticks = np.zeros(3, TICK_DTYPE)
     ticks["t"] = [1.0, 1.001, 1.002]
-    ticks["e"] = 2e-6
+    ticks["e"] = [2e-6, -2e-6, 2e-6]
     ticks["wake_latency_ns"] = [5000, 45_000, 7000]
+    ticks["flags"] = [0, TickFlag.OVERRUN, 0]
     status.update(ticks)
     status.maybe_print(10.0, dropped=3)
     status.maybe_print(10.5, dropped=3)  # too soon: nothing
@@ -287,4 +288,5 @@ def test_status_line_rewrites_itself_on_a_terminal():
     text = out.getvalue()
     assert text.startswith("\rt 1.0 s  k 0  ") and text.endswith("\x1b[K\n")
     assert "e 0.002 mm" in text and "wake ≤ 45 µs" in text and "dropped 3" in text
+    assert "e RMS 0.002 mm" in text and "overruns 1" in text
     assert text.count("\r") == 1

@@ -1,10 +1,10 @@
 """The terminal status line, printed by the logger process (the loop does no I/O).
 
-Every ``interval_s`` the logger prints what the newest tick records say, and the worst
-timing since the previous line::
+Every ``interval_s`` the logger prints what the newest tick records say, the error's RMS
+and the worst timing since the previous line, and the overruns so far::
 
-    t 12.0 s  k 12000  r 31.416 mm  x 31.402 mm  e 0.014 mm  volts 1.234 V
-    wake ≤ 45 µs  compute ≤ 30 µs  dropped 0                       (one line)
+    t 12.0 s  k 12000  r 31.416 mm  x 31.402 mm  e 0.014 mm  e RMS 0.011 mm
+    volts 1.234 V  overruns 0  wake ≤ 45 µs  compute ≤ 30 µs  dropped 0   (one line)
 
 On a terminal the line rewrites itself (``\\r`` and erase-to-end-of-line); otherwise one
 line per interval is printed, for journald and pipes.
@@ -16,6 +16,8 @@ from typing import TextIO
 
 import numpy as np
 
+from daemon.log.record import TickFlag
+
 
 class StatusLine:
     def __init__(self, stream: TextIO, interval_s: float, *, tty: bool) -> None:
@@ -25,6 +27,9 @@ class StatusLine:
         self._next_s = 0.0
         self._wake_max_ns = 0
         self._compute_max_ns = 0
+        self._e2_sum = 0.0
+        self._e_count = 0
+        self._overruns = 0
         self._last: np.void | None = None
         self._printed = False
 
@@ -38,6 +43,10 @@ class StatusLine:
             return
         self._wake_max_ns = max(self._wake_max_ns, int(ticks["wake_latency_ns"].max()))
         self._compute_max_ns = max(self._compute_max_ns, int(ticks["compute_ns"].max()))
+        e = ticks["e"]
+        self._e2_sum += float(np.dot(e, e))
+        self._e_count += len(e)
+        self._overruns += int(np.count_nonzero(ticks["flags"] & np.uint64(TickFlag.OVERRUN)))
         self._last = ticks[-1].copy()
 
     def maybe_print(self, now_s: float, dropped: int) -> None:
@@ -45,11 +54,14 @@ class StatusLine:
             return
         self._next_s = now_s + self._interval_s
         tick = self._last
+        rms_mm = (self._e2_sum / self._e_count) ** 0.5 * 1e3 if self._e_count else 0.0
         line = (f"t {tick['t']:.1f} s  k {tick['k']}  r {tick['r'] * 1e3:.3f} mm  "
                 f"x {tick['x'] * 1e3:.3f} mm  e {tick['e'] * 1e3:.3f} mm  "
-                f"volts {tick['volts']:.3f} V  wake ≤ {self._wake_max_ns / 1e3:.0f} µs  "
+                f"e RMS {rms_mm:.3f} mm  volts {tick['volts']:.3f} V  "
+                f"overruns {self._overruns}  wake ≤ {self._wake_max_ns / 1e3:.0f} µs  "
                 f"compute ≤ {self._compute_max_ns / 1e3:.0f} µs  dropped {dropped}")
         self._wake_max_ns = self._compute_max_ns = 0
+        self._e2_sum, self._e_count = 0.0, 0
         self._write("\r" + line + "\x1b[K" if self._tty else line + "\n")
         self._printed = True
 
