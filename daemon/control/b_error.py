@@ -25,8 +25,9 @@ import numpy as np
 
 from drivers.config_fields import Section
 
-#: draws per refill (32 KiB of floats; one numpy call every ~4 s at 1 kHz)
-BLOCK = 4096
+#: draws per refill: one numpy call (≈ 6 µs, inside a tick) every 256 ticks; 4096 cost
+#: ≈ 80 µs at once, a whole 10 kHz period. The stream is the same for any block size.
+BLOCK = 256
 
 
 @dataclass(frozen=True, slots=True)

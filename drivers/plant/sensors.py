@@ -92,7 +92,7 @@ class GaussianNoise:
     """Standard normal draws from a seeded PCG64, pre-drawn in blocks of Python floats
     (one ``numpy`` call per block, not per sample)."""
 
-    BLOCK = 4096
+    BLOCK = 256  # one refill ≈ 6 µs inside a tick (4096: ≈ 80 µs, a 10 kHz period)
 
     def __init__(self, seed: int) -> None:
         self.seed = seed
