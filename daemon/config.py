@@ -202,8 +202,8 @@ def parse_experiment(text: str, *, source: str, duration_s: float | None = None,
 
     experiment = _parse_experiment_section(top.section("experiment", required=True))
     if duration_s is not None:
-        if not (math.isfinite(duration_s) and duration_s > 0):
-            raise ConfigError(source, "--duration", "must be > 0", duration_s)
+        if not (math.isfinite(duration_s) and 0 < duration_s <= 1e8):
+            raise ConfigError(source, "--duration", "must be > 0 and <= 1e+08 s", duration_s)
         experiment = dataclasses.replace(experiment, duration_s=float(duration_s))
     loop = _parse_loop(top.section("loop", required=True))
     slider = parse_slider(top.section("slider", required=True))
@@ -251,13 +251,13 @@ def _parse_experiment_section(sec: Section) -> ExperimentSection:
     if not _NAME.fullmatch(name):
         raise sec.error("name", "must be a file-name-safe word (letters, digits, '.', '_', "
                         "'-'; it names the log file)", name)
-    duration_s = sec.float("duration_s", gt=0.0)
+    duration_s = sec.float("duration_s", gt=0.0, le=1e8)  # ≈ 3 years
     sec.done()
     return ExperimentSection(name=name, duration_s=duration_s)
 
 
 def _parse_loop(sec: Section) -> LoopConfig:
-    rate_hz = sec.float("rate_hz", gt=0.0, le=100_000.0)
+    rate_hz = sec.float("rate_hz", ge=1.0, le=100_000.0)
     period_ns = 1e9 / rate_hz
     if abs(period_ns - round(period_ns)) > 1e-3:
         raise sec.error("rate_hz", "must give a whole number of nanoseconds per tick", rate_hz)
@@ -310,7 +310,11 @@ def _parse_safety(sec: Section, loop: LoopConfig) -> SafetyConfig:
 def _parse_log(sec: Section) -> LogConfig:
     enabled = sec.bool("enabled", True)
     # without a log nothing is written: the directory is neither needed nor checked
-    directory = Path(sec.str("dir") if enabled else sec.str("dir", ".")).expanduser()
+    raw_dir = sec.str("dir") if enabled else sec.str("dir", ".")
+    try:
+        directory = Path(raw_dir).expanduser()
+    except RuntimeError:  # ~user of a user that does not exist
+        raise sec.error("dir", "must be a path this machine can resolve", raw_dir) from None
     if enabled and not directory.is_dir():
         raise sec.error("dir", "must be an existing directory", str(directory))
     if enabled and not os.access(directory, os.W_OK | os.X_OK):

@@ -37,6 +37,10 @@ BAD_CONFIGS = [
     ({"experiment": {"duration_s": 1e-9}},
      "experiment.duration_s: must be at least one tick (0.001 s), got 1e-09"),
     ({"log": {"ring_ticks": 10**13}}, "log.ring_ticks: must be <= 16777216, got 10000000000000"),
+    ({"loop": {"rate_hz": 1e-320}}, "loop.rate_hz: must be >= 1, got 1e-320"),
+    ({"experiment": {"duration_s": 1e306}}, "experiment.duration_s: must be <= 1e+08, got 1e+306"),
+    ({"log": {"dir": "~nosuchuser/x"}},
+     "log.dir: must be a path this machine can resolve, got '~nosuchuser/x'"),
 ]
 
 LOOPBACK_BAD = [

@@ -139,6 +139,8 @@ def test_overruns_are_skipped_counted_and_fault(experiment_file):
     gaps = np.diff(ticks["k"])
     assert gaps.max() >= 3                         # skipped, not bursted
     assert s["skipped_ticks"] == int(np.sum(gaps - 1))
+    # the loop itself wrote the safe output on the faulting tick, after its command
+    assert exp.driver.writes[-1][1] == 0.0 and exp.driver.writes[-2][1] != 0.0
     assert exp.driver.events[-2:] == ["safe", "close"]
 
 
@@ -211,3 +213,15 @@ def test_hold_ramp_comes_to_rest_inside_the_soft_limits(experiment_file):
     rest = ticks[(ticks["flags"] & TickFlag.STOPPING) != 0]["r"]
     assert -0.1 <= rest.min() and rest.max() <= 0.1
     assert result.exit_code == 143
+
+
+def test_a_signal_during_the_completion_hold_keeps_the_completion(experiment_file):
+    """The run completed and is holding its end position when SIGTERM comes: the hold goes
+    on (a vertical slider stays up) and the exit stays 0."""
+    _, result = _run(experiment_file, {
+        "driver": {"fault": "sigterm", "fault_tick": 1100},
+        "safety": {"stop_policy": "hold", "hold_s": 0.5},
+    })
+    assert result.exit_code == 0 and result.summary["exit_reason"] == "completed"
+    ticks = _ticks(result)
+    assert ticks["k"][-1] > 1500

@@ -44,7 +44,14 @@ from daemon.loop.notify import SdNotify
 from daemon.loop.realtime import GcPause, apply_realtime, restore_scheduling
 from daemon.loop.safety import SafetyMonitor
 from daemon.loop.tick_loop import StopSignals, record_fault, run_ticks, set_outcome
-from daemon.summary import EXIT_DRIVER, EXIT_FAULT, RunFacts, summarize, timing_histograms
+from daemon.summary import (
+    EXIT_DRIVER,
+    EXIT_FAULT,
+    EXIT_SIGINT,
+    RunFacts,
+    summarize,
+    timing_histograms,
+)
 from drivers.errors import DriverError
 
 log = structlog.get_logger("sliderctl.run")
@@ -97,13 +104,16 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
     reraise: BaseException | None = None
     try:
         _arm_and_run(exp, facts, runlog, columns, session, stop)
+    except KeyboardInterrupt:  # a SIGINT outside the loop's own handling: a signal stop
+        _safe(exp.driver)
+        set_outcome(facts, "signal: SIGINT", EXIT_SIGINT)
     except BaseException as exc:  # an exception anywhere: safe output first, then report
         _safe(exp.driver)
         set_outcome(facts, f"exception: {type(exc).__name__}: {exc}", EXIT_FAULT)
         facts.state = "faulted"
         log.exception("run aborted by an exception")
         if not isinstance(exc, Exception):
-            reraise = exc  # KeyboardInterrupt, SystemExit: still finish the log first
+            reraise = exc  # SystemExit and the like: still finish the log first
     finally:
         _safe(exp.driver)
         try:
@@ -112,10 +122,14 @@ def run_experiment(exp: Experiment, *, log_path: Path | None = None,
             log.error("driver close failed", error=str(exc))
         if session.realtime_applied:
             restore_scheduling()
+        session.notify.stopping()
+    try:
+        # the flag handlers stay until the log is finished: a second Ctrl-C must not
+        # cut the summary record off
+        result = _finish(facts, columns, runlog)
+    finally:
         for s, h in old_handlers.items():
             signal.signal(s, h)
-        session.notify.stopping()
-    result = _finish(facts, columns, runlog)
     if reraise is not None:
         raise reraise
     return result

@@ -7,13 +7,14 @@ overrun bookkeeping → the tick record.
 Stopping. A stop request (the end of the duration, a signal, a policy fault) under
 ``stop_policy: zero`` writes the safe output at once; under ``hold`` it starts a ramp
 from where the slider is to rest, holds ``hold_s``, then writes the safe output. During
-a hold, a policy fault is recorded (once per code) but does not cut the hold short —
-the hold exists because cutting torque drops a vertical slider — while an untrusted
-fault (sensor, chain, driver, timing) or a *second* signal does: zero at once.
+a hold, a policy fault is recorded (once per code) and a first signal is logged, but
+neither cuts the hold short — the hold exists because cutting torque drops a vertical
+slider — while an untrusted fault (sensor, chain, driver, timing) or a *second* signal
+does: zero at once.
 
 Outcome. The run's exit is the worst that happened, the first of its rank:
 fault or driver error (3/4) > signal (130/143) > completed (0). A signal during a
-fault's hold therefore leaves the fault's exit code.
+hold leaves the exit of what began the stop (the fault's 3, or the completion's 0).
 
 The hot path caches what it calls in locals, builds strings only on events, and does no
 I/O but the driver's, the log ring's stores, and one sd_notify datagram a second.
@@ -163,13 +164,20 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
             first = signals_seen == 0
             signals_seen = stop.count
             name = signal.Signals(stop.signum).name
-            set_outcome(facts, f"signal: {name}",
-                        EXIT_SIGINT if stop.signum == signal.SIGINT else EXIT_SIGTERM)
-            push_event(round(t_s * 1e9), k, Level.WARNING, "signal", f"{name} received")
-            if not first or not policy_hold:
-                zero_now = True
-            elif not holding:
-                stop_request = stop_request or f"{name}"
+            if first and holding:
+                # already stopping: the hold goes on, and the exit stays what began the
+                # stop (completed, or the fault); a second signal cuts torque
+                push_event(round(t_s * 1e9), k, Level.WARNING, "signal",
+                           f"{name} received during the hold: holding on (a second signal "
+                           "cuts torque at once)")
+            else:
+                set_outcome(facts, f"signal: {name}",
+                            EXIT_SIGINT if stop.signum == signal.SIGINT else EXIT_SIGTERM)
+                push_event(round(t_s * 1e9), k, Level.WARNING, "signal", f"{name} received")
+                if not first or not policy_hold:
+                    zero_now = True
+                else:
+                    stop_request = stop_request or f"{name}"
         loop_fault = None
         if not log_failed_seen and not logger_ok():
             log_failed_seen = True
@@ -214,6 +222,11 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
             fault, text = loop_fault, "the logger process failed (log.on_failure: stop)"
         else:
             fault = None
+        if loop_fault is not None and fault is not None:
+            # the logger's failure on the same tick as another fault: recorded as well
+            faults_seen.add(loop_fault)
+            record_fault(facts, runlog, loop_fault,
+                         "the logger process failed (log.on_failure: stop)", t_s, k)
         if fault is not None:
             flags |= TickFlag.FAULT
             if fault not in faults_seen:
@@ -259,11 +272,20 @@ def run_ticks(exp, facts: RunFacts, driver, trajectory, chain, safety, runlog, c
                            f"tick {k} ended {(clock.now_ns() - slot.deadline_ns) / 1e3:.1f} µs "
                            "after its deadline; the missed ticks are skipped")
             if sched.consecutive_overruns > max_consecutive and not zero_now:
-                # the loop cannot keep time: a hold would steer late, so zero (untrusted)
+                # the loop cannot keep time: a hold would steer late, so the safe output
+                # now, on this tick (its command is already out), and stop
                 zero_now = True
+                flags |= TickFlag.FAULT
                 record_fault(facts, runlog, "overruns",
                              f"{sched.consecutive_overruns} consecutive overruns "
                              f"(loop.max_consecutive_overruns = {max_consecutive})", t_s, k)
+                if not stop_announced:
+                    stop_announced = True
+                    begin_stop("safe output (overruns)")
+                try:
+                    write(safe_volts, sample_ns)
+                except DriverError as exc:
+                    record_fault(facts, runlog, "driver_error", str(exc), t_s, k)
 
         push_tick((t_s, k, r, dr, ddr, x, chain.x_hat, chain.dx_hat, chain.e, chain.de,
                    chain.u, chain.s, chain.tau, volts, m.counts, q, slot.wake_latency_ns,
