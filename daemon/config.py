@@ -128,14 +128,8 @@ class Experiment:
 
     def resolved(self) -> dict:
         """Every value, defaults included, as plain JSON-able data (for the log)."""
-        out: dict[str, Any] = {}
-        for name in SECTIONS:
-            if name == "driver":
-                out[name] = self.driver_raw
-                continue
-            value = getattr(self, "experiment" if name == "experiment" else name)
-            out[name] = _plain(value)
-        return out
+        return {name: self.driver_raw if name == "driver" else _plain(getattr(self, name))
+                for name in SECTIONS}
 
     def resolved_json(self) -> str:
         return json.dumps(self.resolved(), sort_keys=True, default=str)

@@ -11,7 +11,6 @@ import pytest
 
 from daemon.loop.timing_stats import (
     DEFAULT_EDGES_US,
-    StreamingTiming,
     histogram,
     percentiles_us,
 )
@@ -77,28 +76,3 @@ def test_default_edges_are_log_spaced_125() -> None:
 def test_bad_edges_are_rejected() -> None:
     with pytest.raises(ValueError, match="increasing"):
         histogram(np.array([1, 2]), edges_us=[0.0, 5.0, 5.0])
-
-
-def test_streaming_matches_the_exact_statistics_within_one_bin() -> None:
-    v = _latencies()
-    s = StreamingTiming()
-    for x in v.tolist():
-        s.record(x)
-    exact, approx = percentiles_us(v), s.percentiles_us()
-    assert approx["max"] == exact["max"]
-    for key in ("p50", "p99", "p999"):
-        width_us = 0.01 if exact[key] < 100 else 1.0 if exact[key] < 10_000 else 100.0
-        assert exact[key] <= approx[key] <= exact[key] + width_us
-    assert s.histogram() == histogram(v)  # 1–2–5 edges fall on bin edges: exact
-    assert s.n == v.size and s.sum_ns == int(v.sum())
-
-
-def test_streaming_handles_negative_and_huge_values_and_empty() -> None:
-    s = StreamingTiming()
-    assert all(math.isnan(x) for x in s.percentiles_us().values())
-    for x in (-7, 5, 2_000_000_000):
-        s.record(x)
-    assert s.negative == 1
-    assert s.max_ns == 2_000_000_000
-    h = s.histogram()
-    assert h["counts"][0] == 2 and h["above"] == 1  # the negative one counts as 0

@@ -72,20 +72,15 @@ class RealtimeReport:
     def refused(self) -> tuple[RealtimeStep, ...]:
         return tuple(step for step in self.steps if not step.ok)
 
-    def lines(self) -> list[str]:
-        """One line per step, for the start-up message."""
-        return [
-            f"{s.name}: {'ok' if s.ok else 'REFUSED'} ({s.requested}): {s.detail}"
-            for s in self.steps
-        ]
+    def refusal_text(self) -> str:
+        """Every refused step, named, with what happened."""
+        return "; ".join(f"{s.name} ({s.requested}): {s.detail}" for s in self.refused)
 
     def require(self) -> None:
         """Raise :class:`RealtimeError` naming every refused step (``require_realtime``)."""
         if self.refused:
-            raise RealtimeError(
-                "real-time set-up refused (loop.require_realtime is true): "
-                + "; ".join(f"{s.name} ({s.requested}): {s.detail}" for s in self.refused)
-            )
+            raise RealtimeError("real-time set-up refused (loop.require_realtime is true): "
+                                + self.refusal_text())
 
 
 _libc = ctypes.CDLL(None, use_errno=True)

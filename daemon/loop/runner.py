@@ -194,9 +194,8 @@ def _arm_and_run(exp: Experiment, facts: RunFacts, runlog, columns: TickColumns,
                 runlog.push_event(0, 0, Level.WARNING, "realtime_refused",
                                   f"{s.name} ({s.requested}) refused: {s.detail}")
         if loop_cfg.require_realtime and not report.all_ok:
-            refused = ", ".join(s.name for s in report.steps if not s.ok)
-            set_outcome(facts, f"realtime_refused: {refused} (loop.require_realtime)",
-                        EXIT_DRIVER)
+            set_outcome(facts, f"realtime_refused (loop.require_realtime): "
+                        f"{report.refusal_text()}", EXIT_DRIVER)
             facts.state = "faulted"
             return
         clock = MonotonicClock(spin_ns=loop_cfg.spin_us * 1000)
