@@ -49,25 +49,35 @@ def _style(ax, ylabel: str) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def whitworth_tracking(runs: dict) -> None:
+def tracking_figure(runs: dict, lines: tuple, *, reference: str, position_label: str,
+                    blend_s: float | None, title: str, png: str) -> None:
+    """Position (with the reference) above, error below, one line per experiment."""
     fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    t = runs["whitworth_pp"][1]
-    a.plot(t["t"], t["r"], "k--", lw=1.2, label="reference r (eq. 26)")
-    for name, label, c in (("whitworth_pp", "pole placement", "C0"),
-                           ("whitworth_smc", "sliding mode", "C3")):
+    t = runs[lines[0][0]][1]
+    a.plot(t["t"], t["r"], "k--", lw=1.2, label=reference)
+    for name, label, c in lines:
         ticks = runs[name][1]
-        a.plot(ticks["t"], ticks["x"], c, lw=1, label=f"x, {label}")
-        b.plot(ticks["t"], ticks["e"] * 1e3, c, lw=1, label=label)
-    _style(a, "slider position [m]")
+        a.plot(ticks["t"], ticks["x"], c, lw=1, label=label)
+        b.plot(ticks["t"], ticks["e"] * 1e3, c, lw=0.8, label=label)
+    _style(a, position_label)
     a.legend(loc="upper right", fontsize=8)
     _style(b, "error e = r − x̂ [mm]")
-    b.axvspan(0, 1.0, color="0.9", label="start-up blend")
+    if blend_s:
+        b.axvspan(0, blend_s, color="0.9", label="start-up blend")
     b.legend(loc="upper right", fontsize=8)
     b.set_xlabel("time [s]")
-    fig.suptitle("Whitworth simulation (paper §V.B): PP ωn² = 15, ξ = 1; SMC λ = 10, K = 1")
+    fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(IMG / "paper_whitworth_tracking.png", dpi=110)
+    fig.savefig(IMG / png, dpi=110)
     plt.close(fig)
+
+
+def whitworth_tracking(runs: dict) -> None:
+    tracking_figure(
+        runs, (("whitworth_pp", "pole placement", "C0"), ("whitworth_smc", "sliding mode", "C3")),
+        reference="reference r (eq. 26)", position_label="slider position [m]", blend_s=1.0,
+        title="Whitworth simulation (paper §V.B): PP ωn² = 15, ξ = 1; SMC λ = 10, K = 1",
+        png="paper_whitworth_tracking.png")
 
 
 def ise_bars(runs: dict) -> None:
@@ -112,24 +122,14 @@ def sensitivity(runs: dict) -> None:
 
 
 def inverted(runs: dict) -> None:
-    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    t = runs["inverted_whitworth_smc"][1]
-    a.plot(t["t"], t["r"], "k--", lw=1.2, label="reference y_d (eq. 30)")
-    for name, label, c in (("inverted_whitworth_pp", "PP k1 = 40, k2 = 5", "C0"),
-                           ("inverted_whitworth_smc", "SMC λ = 5, K = 0.0045", "C3"),
-                           ("inverted_whitworth_pid", "PID (eq. 32) on eq. 31", "C2")):
-        ticks = runs[name][1]
-        a.plot(ticks["t"], ticks["x"], c, lw=1, label=label)
-        b.plot(ticks["t"], ticks["e"] * 1e3, c, lw=0.8, label=label)
-    _style(a, "slider position y [m]")
-    a.legend(loc="upper right", fontsize=8)
-    _style(b, "error [mm]")
-    b.legend(loc="upper right", fontsize=8)
-    b.set_xlabel("time [s]")
-    fig.suptitle("Inverted Whitworth (paper §VI, Figs. 8–9), simulated rig with friction")
-    fig.tight_layout()
-    fig.savefig(IMG / "paper_inverted.png", dpi=110)
-    plt.close(fig)
+    tracking_figure(
+        runs, (("inverted_whitworth_pp", "PP k1 = 40, k2 = 5", "C0"),
+               ("inverted_whitworth_smc", "SMC λ = 5, K = 0.0045", "C3"),
+               ("inverted_whitworth_pid", "PID (eq. 32) on eq. 31", "C2")),
+        reference="reference y_d (eq. 30)", position_label="slider position y [m]",
+        blend_s=None,
+        title="Inverted Whitworth (paper §VI, Figs. 8–9), simulated rig with friction",
+        png="paper_inverted.png")
 
 
 def table(runs: dict) -> str:
