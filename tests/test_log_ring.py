@@ -174,6 +174,11 @@ def test_capacity_below_two_is_refused():
 
 
 def test_close_is_idempotent():
+    """close() releases the mapping and the fd; a second close() is a no-op."""
     r = SharedRing.create(4, 4)
+    fd = r.fd
     r.close()
+    assert r._mm.closed
+    with pytest.raises(OSError):
+        os.fstat(fd)  # the fd is gone
     r.close()
