@@ -144,7 +144,7 @@ def test_a_refused_fifo_is_recorded_in_process(monkeypatch) -> None:
     fifo = report.steps[0]
     assert (fifo.name, fifo.ok, fifo.requested) == ("sched_fifo", False, "SCHED_FIFO priority 50")
     assert "EPERM" in fifo.detail and "LimitRTPRIO" in fifo.detail
-    assert any("REFUSED" in line for line in report.lines())
+    assert "sched_fifo (SCHED_FIFO priority 50): " in report.refusal_text()
 
 
 def test_require_realtime_error_maps_to_the_driver_exit_code() -> None:
